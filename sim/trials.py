@@ -16,7 +16,8 @@ follower (sim.follower) drive the straight line, and stops at the first of
 Energy is the mechanical work of the wheel actuators, ``sum_i |force_i * speed_i| dt`` over every
 physics step (joules): ``data.actuator_force`` of each drive motor (N m; one per side, or one per
 wheel in the four-servo model) times its ``actuator_velocity`` (rad/s: the side's mean wheel speed,
-or the wheel's). Each physics step is taken one at a time so the integral is exact to the step.
+or the wheel's), added after every physics step (World.step_control's hook) so the integral is exact
+to the step. The trial is a task of the one stepping loop (sim.runner.Runner).
 
 API: ``TrialLimits`` (frozen settings), ``TrialResult`` (frozen outcome),
 ``drive_patch(terrain_patch, *, rng, start, goal, limits=TrialLimits()) -> TrialResult``, and
@@ -36,6 +37,7 @@ from models.errors import InputError, PhysicsError
 from models.scene import RobotPlacement
 from models.terrain import Terrain
 from sim.follower import make_follower
+from sim.runner import Runner
 from sim.world import World, quat_to_euler
 
 OUTCOMES = ("success", "tipover", "stuck", "off_patch", "timeout", "diverged")
@@ -178,6 +180,7 @@ class WheelMeter:
         self.act = np.array([m.actuator(n).id for n in names], dtype=np.int64)
         self.energy_j = 0.0
         self.max_roll = self.max_pitch = self.max_tilt = 0.0
+        self._dt = float(m.opt.timestep)
 
     def power_w(self, data: mujoco.MjData) -> float:
         """Total mechanical power of the wheel actuators, W (sum of |force x actuator speed|).
@@ -187,74 +190,114 @@ class WheelMeter:
         """
         return float(np.abs(data.actuator_force[self.act] * data.actuator_velocity[self.act]).sum())
 
+    def on_physics_step(self, world: World) -> None:
+        """Add the last physics step's wheel work (World.step_control's per-step hook)."""
+        self.energy_j += self.power_w(world.data) * self._dt
+
+
+class _Trial:
+    """The runner's task of one trial: the follower drives; once armed, the end conditions are checked."""
+
+    def __init__(
+        self, world: World, follower: object, goal: tuple[float, float], lim: TrialLimits, meter: WheelMeter
+    ) -> None:
+        self.follower = follower
+        self.goal = goal
+        self.lim = lim
+        self.meter = meter
+        self.extent = world.terrain.extent_m
+        self.tip = math.radians(lim.tip_deg)
+        self.n_window = max(1, round(lim.stuck_s / world.rates.control_dt))
+        self.armed = False
+        self.detail = f"no end condition within {lim.max_time_s:g} s"
+
+    def arm(self, world: World) -> None:
+        """Give the route (after the settle time) and start the bookkeeping and the end checks."""
+        gx, gy = self.goal
+        self.follower.set_route([[gx, gy]])  # type: ignore[attr-defined]
+        self.meter.energy_j = 0.0
+        self.t0 = world.time_s
+        (x, y, *_), _ = world.root_state(_ROBOT)
+        self.d0 = self.dist = math.hypot(gx - x, gy - y)
+        self.best = [self.d0]  # best distance to goal at each tick (for the stuck window)
+        self.x, self.y = x, y
+        self.driven = 0.0
+        self.roll = self.pitch = self.tilt = 0.0
+        self.armed = True
+
+    def initialize_episode(self, world: World) -> None:
+        """The robot stands braked (no route) until :meth:`arm`."""
+
+    def before_step(self, world: World) -> None:
+        """The follower writes the wheel commands."""
+        self.follower.update()  # type: ignore[attr-defined]
+
+    def after_step(self, world: World) -> None:
+        """Driven length, roll / pitch / tilt extremes and the best distance to the goal."""
+        if not self.armed:
+            return
+        qpos, _ = world.root_state(_ROBOT)
+        x, y = qpos[0], qpos[1]
+        self.driven += math.hypot(x - self.x, y - self.y)
+        self.x, self.y = x, y
+        roll, pitch, _ = quat_to_euler(qpos[3:7])
+        qx, qy = qpos[4], qpos[5]
+        tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy))))
+        self.roll, self.pitch, self.tilt = roll, pitch, tilt
+        m = self.meter
+        m.max_roll = max(m.max_roll, abs(roll))
+        m.max_pitch = max(m.max_pitch, abs(pitch))
+        m.max_tilt = max(m.max_tilt, tilt)
+        gx, gy = self.goal
+        self.dist = math.hypot(gx - x, gy - y)
+        self.best.append(min(self.best[-1], self.dist))
+
+    def termination(self, world: World) -> str | None:
+        """The first end condition of the module docstring that holds (``detail`` says why)."""
+        if not self.armed:
+            return None
+        lim, x, y, dist = self.lim, self.x, self.y, self.dist
+        elapsed = world.time_s - self.t0
+        roll, pitch, tip = self.roll, self.pitch, self.tip
+        if self.follower.done:  # type: ignore[attr-defined]
+            self.detail = f"goal reached after {elapsed:.1f} s"
+            return "success"
+        if abs(roll) > tip or abs(pitch) > tip or self.tilt > tip:
+            self.detail = (
+                f"roll {math.degrees(roll):.0f} deg, pitch {math.degrees(pitch):.0f} deg at {elapsed:.1f} s"
+            )
+            return "tipover"
+        e = lim.edge_margin_m
+        w, dep = self.extent
+        if not (e <= x <= w - e and e <= y <= dep - e):
+            self.detail = f"left the patch at ({x:.1f}, {y:.1f}) m after {elapsed:.1f} s"
+            return "off_patch"
+        best, n = self.best, self.n_window
+        if len(best) > n and best[-1 - n] - best[-1] < lim.stuck_progress_m:
+            self.detail = f"< {lim.stuck_progress_m:g} m of progress in {lim.stuck_s:g} s, {dist:.1f} m short"
+            return "stuck"
+        if elapsed >= lim.max_time_s:
+            self.detail = f"{dist:.1f} m short after {elapsed:.1f} s"
+            return "timeout"
+        return None
+
 
 def _run(
     world: World, follower: object, goal: tuple[float, float], route_m: float, lim: TrialLimits
 ) -> TrialResult:
-    m, d = world.model, world.data
-    dt = m.opt.timestep
-    substeps = world.rates.control_substeps
     meter = WheelMeter(world)
-    w, dep = world.terrain.extent_m
-    gx, gy = goal
-    tip = math.radians(lim.tip_deg)
-    n_window = max(1, round(lim.stuck_s / world.rates.control_dt))
-
-    def tick() -> None:
-        follower.update()  # type: ignore[attr-defined]
-        for _ in range(substeps):
-            mujoco.mj_step(m, d)
-            meter.energy_j += meter.power_w(d) * dt
-        world.check()
-
-    outcome, detail = "timeout", f"no end condition within {lim.max_time_s:g} s"
+    trial = _Trial(world, follower, goal, lim, meter)
+    runner = Runner(world, trial, on_physics_step=meter.on_physics_step)
+    outcome = "timeout"
     try:
-        while world.time_s < lim.settle_s:
-            tick()
-        t0 = world.time_s
-        follower.set_route([[gx, gy]])  # type: ignore[attr-defined]
-        meter.energy_j = 0.0
-        (x, y, *_), _ = world.root_state(_ROBOT)
-        d0 = math.hypot(gx - x, gy - y)
-        best = [d0]  # best distance to goal at each tick (for the stuck window)
-        px, py = x, y
-        driven = 0.0
-        while True:
-            tick()
-            qpos, _ = world.root_state(_ROBOT)
-            x, y = qpos[0], qpos[1]
-            driven += math.hypot(x - px, y - py)
-            px, py = x, y
-            roll, pitch, _ = quat_to_euler(qpos[3:7])
-            qx, qy = qpos[4], qpos[5]
-            tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy))))
-            meter.max_roll = max(meter.max_roll, abs(roll))
-            meter.max_pitch = max(meter.max_pitch, abs(pitch))
-            meter.max_tilt = max(meter.max_tilt, tilt)
-            dist = math.hypot(gx - x, gy - y)
-            best.append(min(best[-1], dist))
-            elapsed = world.time_s - t0
-            if follower.done:  # type: ignore[attr-defined]
-                outcome, detail = "success", f"goal reached after {elapsed:.1f} s"
-                break
-            if abs(roll) > tip or abs(pitch) > tip or tilt > tip:
-                outcome = "tipover"
-                detail = (
-                    f"roll {math.degrees(roll):.0f} deg, pitch {math.degrees(pitch):.0f} deg "
-                    f"at {elapsed:.1f} s"
-                )
-                break
-            e = lim.edge_margin_m
-            if not (e <= x <= w - e and e <= y <= dep - e):
-                outcome, detail = "off_patch", f"left the patch at ({x:.1f}, {y:.1f}) m after {elapsed:.1f} s"
-                break
-            if len(best) > n_window and best[-1 - n_window] - best[-1] < lim.stuck_progress_m:
-                outcome = "stuck"
-                detail = f"< {lim.stuck_progress_m:g} m of progress in {lim.stuck_s:g} s, {dist:.1f} m short"
-                break
-            if elapsed >= lim.max_time_s:
-                detail = f"{dist:.1f} m short after {elapsed:.1f} s"
-                break
+        runner.reset()
+        if world.time_s < lim.settle_s:
+            runner.run(until=lambda: world.time_s >= lim.settle_s)
+        trial.arm(world)
+        outcome = runner.run() or outcome
+        detail = trial.detail
+        elapsed = world.time_s - trial.t0
+        driven, x, y, dist, d0 = trial.driven, trial.x, trial.y, trial.dist, trial.d0
     except PhysicsError as exc:
         outcome, detail = "diverged", str(exc)
         elapsed = world.time_s - lim.settle_s

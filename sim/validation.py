@@ -10,8 +10,9 @@ The physics episode
 -------------------
 The crop is the middle of a physics tile padded by :attr:`ValidationConfig.pad_cells` on every side
 (the real tile's own neighbours where the crop has them, the edge heights repeated otherwise), so the
-robot fits on the crop's border cells; grid cell (r, c) is physics cell (r + pad, c + pad). The robot
-settles braked, faces its first waypoint and then, by controller kind:
+robot fits on the crop's border cells; grid cell (r, c) is physics cell (r + pad, c + pad). The drive
+(:class:`_Drive`) is a task of the one stepping loop (sim.runner.Runner). The robot settles braked,
+faces its first waypoint and then, by controller kind:
 
 * policies (``a2c``, ``dqn``, ``q``, ``greedy``, ``random``): at each *cell arrival* (within
   ``reach_m`` of the target cell centre; the follower never stops between cells) the policy picks the
@@ -59,7 +60,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import mujoco
 import numpy as np
 
 from mission.features import slope_map_deg
@@ -89,6 +89,7 @@ from policies.validation_grid import (
     twin_verdict,
 )
 from sim.follower import make_follower
+from sim.runner import RateCallback, Runner
 from sim.sensing import TerrainSensor
 from sim.trials import TrialLimits, WheelMeter
 from sim.world import World, quat_to_euler
@@ -203,7 +204,13 @@ def physics_terrain(episode: Episode, pad: int, cell_size: float = 1.0) -> Terra
 
 
 class _Drive:
-    """World, follower, sensor and meters of one physics episode; ``tick()`` advances one control period."""
+    """World, follower, sensor and meters of one physics episode, stepped by a :class:`sim.runner.Runner`.
+
+    The drive is the runner's task: ``before_step`` runs the follower, ``after_step`` keeps the pose
+    bookkeeping, callbacks log the position (10 Hz) and scan (the LiDAR's rate), and ``termination`` is
+    the episode's end (goal, route end, :meth:`failure`) once :meth:`arm` has set the goal after the
+    settle time. ``self.runner.run(until=...)`` drives; the wheel work is integrated per physics step.
+    """
 
     def __init__(
         self, episode: Episode, cfg: ValidationConfig, rng: np.random.Generator, first_xy: tuple[float, float]
@@ -222,7 +229,6 @@ class _Drive:
         self.follower = make_follower(self.world, _ROBOT, speed=cfg.speed_mps)
         self.sensor = TerrainSensor(self.world, _ROBOT, lidar=cfg.lidar, map_shape=(cfg.map_cells,) * 2)
         self.meter = WheelMeter(self.world)
-        self.ticks = 0
         self.positions: list[tuple[float, float]] = [(sx, sy)]
         self.driven = 0.0
         self._last = (sx, sy)
@@ -232,6 +238,21 @@ class _Drive:
         self.progress_base = 0.0  # route progress of the routes already finished (m)
         self.progress_hist: list[float] = []
         self.t0 = 0.0
+        self.goal_xy: tuple[float, float] | None = None  # set by arm(): the episode's end conditions hold
+        self.time_limit_s = math.inf
+        self.end_at_route_end = False
+        self.detail: str | None = None  # the line saying why the episode ended
+        callbacks = [
+            RateCallback(10.0, self._log_position, "positions", at_start=False),
+            RateCallback(self.sensor.lidar.config.rate_hz, self._scan, "lidar", at_start=False),
+        ]
+        self.runner = Runner(self.world, self, callbacks, on_physics_step=self.meter.on_physics_step)
+        self.runner.reset()
+
+    @property
+    def ticks(self) -> int:
+        """Control ticks since the world was built."""
+        return self.runner.ticks
 
     def xy_of(self, cell: tuple[int, int]) -> tuple[float, float]:
         """Physics-tile metres of a grid cell's centre."""
@@ -241,18 +262,17 @@ class _Drive:
         """The grid cell under physics-tile point (x, y) (may lie off the grid)."""
         return math.floor(y / self.cell) - self.pad, math.floor(x / self.cell) - self.pad
 
-    def tick(self) -> None:
-        """One control period: follower, physics steps (wheel work per step), pose checks, LiDAR."""
-        w = self.world
-        m, d = w.model, w.data
-        dt = m.opt.timestep
+    # -- the runner's task (sim.runner.Task) ---------------------------------------------------------
+    def initialize_episode(self, world: World) -> None:
+        """Nothing to set up: the world is fresh and the robot stands braked until a route is given."""
+
+    def before_step(self, world: World) -> None:
+        """The follower writes the wheel commands."""
         self.follower.update()
-        for _ in range(w.rates.control_substeps):
-            mujoco.mj_step(m, d)
-            self.meter.energy_j += self.meter.power_w(d) * dt
-        w.check()
-        self.ticks += 1
-        qpos, _ = w.root_state(_ROBOT)
+
+    def after_step(self, world: World) -> None:
+        """Pose bookkeeping: driven length, roll / pitch / tilt and their maxima, route progress."""
+        qpos, _ = world.root_state(_ROBOT)
         x, y = float(qpos[0]), float(qpos[1])
         self.driven += math.hypot(x - self._last[0], y - self._last[1])
         self._last = (x, y)
@@ -262,16 +282,37 @@ class _Drive:
         self.max_roll = max(self.max_roll, abs(self.roll))
         self.max_pitch = max(self.max_pitch, abs(self.pitch))
         self.max_tilt = max(self.max_tilt, self.tilt)
-        if self.ticks % 5 == 0:  # 10 Hz at the 50 Hz control rate
-            self.positions.append((x, y))
         self.progress_hist.append(self.progress_base + self.follower.progress_m)
-        if self.ticks % self.sensor.every == 0:
-            self.sensor.update(self.rng)
 
+    def termination(self, world: World) -> str | None:
+        """Once armed: ``success`` at the goal, ``route_end`` (routes), else :meth:`failure`'s outcome."""
+        if self.goal_xy is None:
+            return None
+        if self.at_goal(self.goal_xy):
+            self.detail = f"goal reached after {world.time_s - self.t0:.1f} s"
+            return "success"
+        if self.end_at_route_end and self.follower.done:
+            x, y = self._last
+            gx, gy = self.goal_xy
+            self.detail = f"route ended {math.hypot(gx - x, gy - y):.2f} m from the goal"
+            return "route_end"
+        end = self.failure(self.time_limit_s)
+        if end is None:
+            return None
+        outcome, self.detail = end
+        return outcome
+
+    def _log_position(self, world: World, t: float) -> None:
+        self.positions.append(self._last)
+
+    def _scan(self, world: World, t: float) -> None:
+        self.sensor.update(self.rng)
+
+    # -- the episode -------------------------------------------------------------------------------
     def settle(self) -> None:
         """Stand braked for the settle time, then take a first scan."""
-        while self.world.time_s < self.cfg.limits.settle_s:
-            self.tick()
+        if self.world.time_s < self.cfg.limits.settle_s:
+            self.runner.run(until=lambda: self.world.time_s >= self.cfg.limits.settle_s)
         self.sensor.update(self.rng)
         self.t0 = self.world.time_s
         self.progress_hist.clear()
@@ -281,6 +322,14 @@ class _Drive:
         qpos, _ = self.world.root_state(_ROBOT)
         self._last = (float(qpos[0]), float(qpos[1]))
         self.positions = [self._last]
+
+    def arm(
+        self, goal_xy: tuple[float, float], time_limit_s: float, *, end_at_route_end: bool = False
+    ) -> None:
+        """From now on the episode ends at the goal, at a failure or (``end_at_route_end``) the route end."""
+        self.goal_xy = goal_xy
+        self.time_limit_s = time_limit_s
+        self.end_at_route_end = end_at_route_end
 
     def new_route(self, points_xy: list[tuple[float, float]]) -> None:
         """Hand the follower a new route; its progress so far is kept for the stuck check."""
@@ -488,29 +537,28 @@ def drive_policy(episode: Episode, policy: Policy, cfg: ValidationConfig, rng: n
     target: tuple[float, float] | None = None
     bumps = 0
     outcome = detail = None
+    drive.arm(goal_xy, time_limit)
+
+    def arrived() -> bool:  # within reach_m of the target cell's centre: time for the next decision
+        x, y = drive._last
+        return target is None or math.hypot(target[0] - x, target[1] - y) <= cfg.reach_m
+
     try:
         while outcome is None:
-            x, y = drive._last
-            if target is None or math.hypot(target[0] - x, target[1] - y) <= cfg.reach_m:
-                if env.steps >= limit:
-                    outcome, detail = "step_limit", f"{limit} decisions without reaching the goal"
-                    break
-                obs = _observation(drive, env, policy, stats)
-                before = env.cell
-                env.step(policy.act(obs, deterministic=True, rng=rng))
-                if env.cell == before:
-                    bumps += 1
-                    continue
-                target = drive.xy_of(env.cell)
-                waypoints.append(target)
-                drive.new_route([target])
-            drive.tick()
-            if drive.at_goal(goal_xy):
-                outcome, detail = "success", f"goal reached after {drive.world.time_s - drive.t0:.1f} s"
+            if env.steps >= limit:
+                outcome, detail = "step_limit", f"{limit} decisions without reaching the goal"
                 break
-            end = drive.failure(time_limit)
-            if end is not None:
-                outcome, detail = end
+            obs = _observation(drive, env, policy, stats)
+            before = env.cell
+            env.step(policy.act(obs, deterministic=True, rng=rng))
+            if env.cell == before:
+                bumps += 1
+                continue
+            target = drive.xy_of(env.cell)
+            waypoints.append(target)
+            drive.new_route([target])
+            outcome = drive.runner.run(until=arrived)
+            detail = drive.detail
     except PhysicsError as exc:
         outcome, detail = "diverged", str(exc)
     extra = {
@@ -544,20 +592,12 @@ def drive_route(
     try:
         if outcome is None:
             drive.new_route(pts[1:])
-        while outcome is None:
-            drive.tick()
-            if drive.at_goal((gx, gy)):
-                outcome, detail = "success", f"goal reached after {drive.world.time_s - drive.t0:.1f} s"
-                break
-            if drive.follower.done:
-                x, y = drive._last
-                outcome, detail = "route_end", f"route ended {math.hypot(gx - x, gy - y):.2f} m from the goal"
-                break
-            end = drive.failure(time_limit)
-            if end is not None:
-                outcome, detail = end
+            drive.arm((gx, gy), time_limit, end_at_route_end=True)
+            outcome = drive.runner.run()  # armed: it ends, at the latest at the time limit
+            detail = drive.detail
     except PhysicsError as exc:
         outcome, detail = "diverged", str(exc)
+    assert outcome is not None
     return drive.record(
         outcome,
         detail,

@@ -30,14 +30,15 @@ API (stable; H3/H7 build on it):
     ``robot_body(name) -> int`` (root body id, for ``mj_ray``'s ``bodyexclude`` use the child
     ``base_body``); ``base_body(name)``; ``terrain_geoms() -> np.ndarray``;
     ``mass(name)``; ``inertia(name)``; ``control_names(name)``; ``ctrl_range(name)``;
-    ``set_controls(name, values)``; ``step_control()``; ``reset()``; ``check()``; ``airborne(name)``.
+    ``set_controls(name, values)``; ``step_control(on_physics_step=None)``; ``reset()``; ``check()``;
+    ``airborne(name)``.
     ``Pose(position, quat, roll, pitch, yaw)``, ``Twist(linear, angular)``, ``Imu(accel, gyro, orientation)``.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 import mujoco
@@ -520,11 +521,13 @@ class World:
         return bool(self._cull is not None and self._cull.air.get(r.name, False))
 
     # -- stepping -----------------------------------------------------------------------------------
-    def step_control(self) -> None:
+    def step_control(self, on_physics_step: Callable[[World], None] | None = None) -> None:
         """Advance one control period with the controls held; raise PhysicsError on divergence.
 
         The state at the start of the tick is kept (one cheap copy) so that a divergence can be replayed
         step by step to name the body where it *started* (NaN spreads to every coupled dof within a step).
+        ``on_physics_step(world)``, when given, runs after every physics step (per-step integrals such as
+        sim.trials.WheelMeter's wheel work); the steps are then taken one at a time, same trajectory.
         """
         m, d = self.model, self.data
         if self._cull is not None:
@@ -533,7 +536,15 @@ class World:
         n = self.rates.control_substeps
         opt = self._opt
         flags = opt.disableflags
-        if n > 1 and self._nsensor and not flags & _SENSOR_BIT:
+        if on_physics_step is not None:
+            skip_sensors = self._nsensor and not flags & _SENSOR_BIT
+            for k in range(n):
+                if skip_sensors:  # as below: sensors only in the last substep
+                    opt.disableflags = flags | _SENSOR_BIT if k < n - 1 else flags
+                mujoco.mj_step(m, d)
+                on_physics_step(self)
+            opt.disableflags = flags
+        elif n > 1 and self._nsensor and not flags & _SENSOR_BIT:
             # sensors are read between ticks only: skip them (the accelerometer's post-constraint pass
             # above all) in all but the last substep, which leaves sensordata exactly as before
             opt.disableflags = flags | _SENSOR_BIT
