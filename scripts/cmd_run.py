@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from scripts.cli_live import add_live_arguments, live_port
+from scripts.cli_run import add_run_arguments, loop_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -30,26 +30,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="scenario TOML file (SCENARIO.md, version 1); omitted or 'builtin': the built-in default",
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
-    p.add_argument(
-        "--duration",
-        type=float,
-        default=None,
-        metavar="S",
-        help="sim-time limit in seconds (default: the scenario's run.time_limit_s)",
-    )
-    p.add_argument("--no-render", action="store_true", help="skip the MP4 and the camera images")
+    add_run_arguments(p)
     p.add_argument(
         "--no-lidar",
         action="store_true",
         help="no UGV LiDAR: skip the scans, the local elevation maps and the /lidar and /tau channels "
         "(refused for UGVs driven by a2c, dqn, q or ga, which read the sensed tau)",
     )
-    p.add_argument(
-        "--follow", default=None, metavar="NAME", help="robot for the follow camera (default: first UGV)"
-    )
-    add_live_arguments(p)
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no closing summary line")
     p.set_defaults(func=run)
 
 
@@ -64,15 +51,7 @@ def run(args: argparse.Namespace) -> int:
         scenario = builtin_scenario()
     else:
         scenario = load_scenario(args.scenario)
-    opts = RunOptions(
-        duration_s=args.duration,
-        render=not args.no_render,
-        quiet=args.quiet,
-        follow=args.follow,
-        live_port=live_port(args),
-        sensing=not args.no_lidar,
-        command=getattr(args, "command_line", "mps run"),
-    )
+    opts = RunOptions(**loop_options(args, "mps run"), sensing=not args.no_lidar)
     s = run_mission(scenario, out, opts)
     if not args.quiet:
         fails = ", ".join(f"{f['agent']} ({f['reason']})" for f in s["failures"])

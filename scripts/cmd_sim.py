@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from scripts.cli_live import add_live_arguments, live_port
+from scripts.cli_run import add_run_arguments, loop_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -21,21 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "physics fails; Ctrl-C/SIGTERM finalise the files (exit 130).",
     )
     p.add_argument("scenario", metavar="SCENARIO", help="scenario TOML file (SCENARIO.md, version 1)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
-    p.add_argument(
-        "--duration",
-        type=float,
-        default=None,
-        metavar="S",
-        help="sim-time limit in seconds (default: the scenario's run.time_limit_s)",
-    )
-    p.add_argument("--no-render", action="store_true", help="skip the MP4 and the camera images")
-    p.add_argument(
-        "--follow",
-        default=None,
-        metavar="NAME",
-        help="robot for the follow camera (default: the first UGV)",
-    )
+    add_run_arguments(p)
     p.add_argument(
         "--fps",
         type=float,
@@ -49,8 +35,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="WxH",
         help="pixels of each of the two views (default 640x480; multiples of 16)",
     )
-    add_live_arguments(p)
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no closing summary line")
     p.set_defaults(func=run)
 
 
@@ -83,15 +67,7 @@ def run(args: argparse.Namespace) -> int:
     if args.size is not None:
         w, h = _size(args.size)
         rc = replace(rc, width=w, height=h)
-    opts = SimOptions(
-        duration_s=args.duration,
-        render=not args.no_render,
-        quiet=args.quiet,
-        follow=args.follow,
-        render_config=rc,
-        live_port=live_port(args),
-        command=getattr(args, "command_line", "mps sim"),
-    )
+    opts = SimOptions(**loop_options(args, "mps sim"), render_config=rc)
     summary = run_scripted(scenario, out, opts)
     if not args.quiet:
         done = sum(1 for a in summary["agents"].values() if a["reached"])

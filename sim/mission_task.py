@@ -1,14 +1,14 @@
 """The mission rules of ``mps run`` as a task object with hooks, kept apart from the stepping code.
 
 Like dm_control's ``Task``, :class:`MissionTask` never steps physics itself; the runner
-(sim.episode) calls, per control tick (50 Hz)::
+(sim.runner.Runner, set up by sim.episode) calls, per control tick (50 Hz)::
 
     task.initialize_episode(world)   # once: routes from the plan, CBCA state, allocation event
     task.before_step(world)          # every tick: followers write their actuator commands
     world.step_control()
     task.after_step(world)           # every tick: stats, task completion, failures; at the
                                      # mission tick: live CBCA and the situation assessment
-    task.stop_reason                 # None while the mission goes on
+    task.termination(world)          # task.stop_reason: None while the mission goes on
 
 and drains :meth:`MissionTask.drain_events` into the log. The rules:
 
@@ -448,6 +448,10 @@ class MissionTask:
         )
         self._next_tick_s = t + self.tick_s
         self._check_end(t)
+
+    def termination(self, world: World) -> str | None:
+        """The mission's end (``stop_reason``: completed, unassignable); None while it goes on."""
+        return self.stop_reason
 
     def before_step(self, world: World) -> None:
         """Every control tick: each follower writes its commands (failed robots brake)."""

@@ -4,8 +4,9 @@ The shapes are the ones that break a nearest-segment follower (issue 10): routes
 back to a point, repeat a loop, cross themselves, turn round in a one-cell corridor, or have one point.
 Each is given relative to the robot's start (metres; the robot starts facing +x) and kept a few metres
 across so a trial takes seconds of sim time. ``run_route_trial`` places the robot on a flat tile or a
-tilted plane, hands the shape to the standard follower (sim.follower) and steps until it is done or the
-time limit passes; ``RouteTrial`` says whether every waypoint was passed in order, when, and how closely.
+tilted plane, hands the shape to the standard follower (sim.follower) and steps it on the one loop
+(sim.runner) until it is done or the time limit passes; ``RouteTrial`` says whether every waypoint was
+passed in order, when, and how closely.
 
 API: ``SHAPES`` (name -> ``RouteShape``), ``shape(name)`` (unknown names raise ``InputError`` listing the
 valid ones), ``TERRAINS`` (name -> tile maker), ``run_route_trial(kind, shape_name, terrain_name, *,
@@ -17,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -26,6 +28,7 @@ from models.errors import InputError
 from models.scene import RobotPlacement
 from models.terrain import Terrain, flat, plane
 from sim.follower import make_follower
+from sim.runner import Runner
 from sim.world import World
 
 SPEED_MPS = {"ugv": 1.5, "uav": 3.0}
@@ -152,6 +155,40 @@ class RouteTrial:
         return self.passed == tuple(range(self.n_waypoints))
 
 
+class _Track:
+    """The runner's task of one trial: the follower drives; the path and the corridor offset are kept."""
+
+    def __init__(
+        self, follower: Any, x: float, y: float, corridor: tuple[float, float, float] | None
+    ) -> None:
+        self.follower = follower
+        self.x, self.y = x, y
+        self.path = 0.0
+        self.corridor = corridor  # (x0, x1, y) of the one-cell corridor, tile metres
+        self.offset = math.nan
+
+    def initialize_episode(self, world: World) -> None:
+        """Nothing to set up: the route is given before the runner starts."""
+
+    def before_step(self, world: World) -> None:
+        """The follower writes the controls."""
+        self.follower.update()
+
+    def after_step(self, world: World) -> None:
+        """Horizontal path length, and the largest offset from the corridor's centre line inside it."""
+        x, y = (float(v) for v in world.pose("r").position[:2])
+        self.path += math.hypot(x - self.x, y - self.y)
+        self.x, self.y = x, y
+        corridor = self.corridor
+        if corridor is not None and corridor[0] + 0.5 <= x <= corridor[1] + 0.5:  # past the mouth cell
+            d = abs(y - corridor[2])
+            self.offset = d if math.isnan(self.offset) else max(self.offset, d)
+
+    def termination(self, world: World) -> str | None:
+        """``done`` once the follower has passed its last waypoint."""
+        return "done" if self.follower.done else None
+
+
 def run_route_trial(
     kind: str, shape_name: str, terrain_name: str = "flat", *, limit_s: float = 60.0
 ) -> RouteTrial:
@@ -174,23 +211,12 @@ def run_route_trial(
     if sh.corridor is not None:
         (cx0, cy), (cx1, _) = sh.corridor
         corridor = (cx0 + sx, cx1 + sx, cy + sy)
-    offset = math.nan
     t0 = world.time_s
-    px, py = sx, sy
-    path = 0.0
-    n = round(limit_s / world.rates.control_dt)
-    for _ in range(n):
-        f.update()
-        world.step_control()
-        x, y = (float(v) for v in world.pose("r").position[:2])
-        path += math.hypot(x - px, y - py)
-        px, py = x, y
-        inside = corridor is not None and corridor[0] + 0.5 <= x <= corridor[1] + 0.5  # past the mouth cell
-        if inside:
-            d = abs(y - corridor[2])  # type: ignore[index]
-            offset = d if math.isnan(offset) else max(offset, d)
-        if f.done:
-            break
+    track = _Track(f, sx, sy, corridor)
+    runner = Runner(world, track)
+    runner.reset()
+    runner.run(max_ticks=round(limit_s / world.rates.control_dt))
+    px, py, path, offset = track.x, track.y, track.path, track.offset
     passages = f.passed_waypoints
     end = pts[-1]
     return RouteTrial(

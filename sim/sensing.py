@@ -39,6 +39,7 @@ from models.scene import RobotPlacement
 from models.terrain import Terrain
 from sim.follower import UgvFollower, make_follower
 from sim.lidar import Lidar, LidarConfig, Scan
+from sim.runner import RateCallback, Runner
 from sim.world import World
 
 
@@ -210,6 +211,65 @@ def _corridor(terrain: Terrain, path_xy: np.ndarray, radius_m: float) -> np.ndar
     return out
 
 
+class _SensedDrive:
+    """The runner's task of :func:`drive_and_sense`: the follower drives, each scan goes into the map."""
+
+    STALL_S = 5.0
+    """The drive ends once the follower has made no progress for this long (seconds)."""
+
+    def __init__(
+        self,
+        follower: UgvFollower,
+        sensor: TerrainSensor,
+        rng: np.random.Generator,
+        map_range_m: float | None,
+        recorder: object | None,
+        cloud_every: int,
+    ) -> None:
+        self.follower = follower
+        self.sensor = sensor
+        self.rng = rng
+        self.map_range_m = map_range_m
+        self.recorder = recorder
+        self.cloud_every = cloud_every
+        self.driven: list[np.ndarray] = []
+        self.lidar_s = 0.0
+        self.points = 0
+
+    def initialize_episode(self, world: World) -> None:
+        """Nothing to set up: the route is given before the runner starts."""
+
+    def before_step(self, world: World) -> None:
+        """The follower writes the wheel commands."""
+        self.follower.update()
+
+    def after_step(self, world: World) -> None:
+        """Nothing per tick: the scans (a callback at the LiDAR rate) record the path."""
+
+    def scan(self, world: World, t: float) -> None:
+        """One LiDAR scan into the map; the robot's pose (and every ``cloud_every``-th cloud) to the log."""
+        sensor = self.sensor
+        t0 = time.perf_counter()
+        scan = sensor.lidar.scan(self.rng)
+        self.lidar_s += time.perf_counter() - t0
+        self.points += add_hits(sensor.map, scan, self.map_range_m)
+        sensor.scans += 1
+        self.driven.append(scan.origin[:2].copy())
+        rec = self.recorder
+        if rec is not None:
+            agent = sensor.robot
+            pose = world.pose(agent)
+            rec.log_transforms(t, {agent: (pose.position, pose.quat)})  # type: ignore[attr-defined]
+            if sensor.scans % self.cloud_every == 0:
+                rec.log_point_cloud(t, agent, scan)  # type: ignore[attr-defined]
+
+    def termination(self, world: World) -> str | None:
+        """``done`` at the route's end, ``stalled`` after :attr:`STALL_S` without progress."""
+        if self.follower.done:
+            return "done"
+        return "stalled" if self.follower.stalled_s > self.STALL_S else None
+
+
 def drive_and_sense(
     terrain: Terrain,
     route_xy: Sequence[Sequence[float]],
@@ -264,30 +324,14 @@ def drive_and_sense(
     follower = make_follower(world, agent, speed=speed)
     assert isinstance(follower, UgvFollower)  # the agent is placed as a UGV above
     follower.set_route(pts[1:].tolist())
-    driven = [world.pose(agent).position[:2].copy()]
-    lidar_s = 0.0
-    points = 0
-    tick = 0
-    max_ticks = math.ceil(limit / world.rates.control_dt)
-    while tick < max_ticks and not follower.done:
-        follower.update()
-        world.step_control()
-        tick += 1
-        if tick % sensor.every == 0:
-            t0 = time.perf_counter()
-            scan = sensor.lidar.scan(rng)
-            lidar_s += time.perf_counter() - t0
-            points += add_hits(sensor.map, scan, map_range_m)
-            sensor.scans += 1
-            driven.append(scan.origin[:2].copy())
-            if recorder is not None:
-                t = world.time_s
-                pose = world.pose(agent)
-                recorder.log_transforms(t, {agent: (pose.position, pose.quat)})
-                if sensor.scans % cloud_every == 0:
-                    recorder.log_point_cloud(t, agent, scan)
-        if follower.stalled_s > 5.0:
-            break
+    drive = _SensedDrive(follower, sensor, rng, map_range_m, recorder, cloud_every)
+    drive.driven.append(world.pose(agent).position[:2].copy())
+    runner = Runner(
+        world, drive, [RateCallback(sensor.lidar.config.rate_hz, drive.scan, "lidar", at_start=False)]
+    )
+    runner.reset()
+    runner.run(max_ticks=math.ceil(limit / world.rates.control_dt))
+    driven, lidar_s, points = drive.driven, drive.lidar_s, drive.points
     path = np.asarray(driven)
     sensed = sensor.map.tau(sensor.model)
     true = tau_maps(terrain.height, c, sensor.model).tau

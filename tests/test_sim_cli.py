@@ -284,7 +284,7 @@ def test_shipped_sim_examples_are_valid(name):
     """The examples load, their terrain builds and every start and waypoint is acceptable."""
     from mission.scenario import load_scenario
     from models.builtin import builtin_dem_path
-    from sim.scripted import check_starts, scenario_terrain
+    from sim.run_common import check_starts, scenario_terrain
 
     sc = load_scenario(Path(__file__).resolve().parents[1] / "examples" / name)
     if sc.terrain.source == "builtin" and not builtin_dem_path().is_file():
