@@ -22,7 +22,8 @@ from policies.env import TerrainNavEnv
 from policies.policy import load_policy
 from policies.validation_grid import Episode, draw_episodes, episode_seeds, nav_config
 from sim.mission_task import MissionConfig, MissionTask
-from sim.validation import ValidationConfig, _Drive, _sensed_tau8
+from sim.validation import ValidationConfig
+from sim.validation_drive import _Drive, _sensed_tau8
 
 TILES = (
     "pypi_lidar/dem.tif",

@@ -13,7 +13,8 @@ from policies.policy import Policy
 from policies.tiles import load_tile
 from policies.validation_grid import ALL_TILES, aggregate, draw_episodes, episode_seeds, markdown_table
 from scripts.mps import main
-from sim.validation import ValidationConfig, drive_policy, physics_terrain, validate
+from sim.validation import ValidationConfig, validate
+from sim.validation_drive import drive_policy, physics_terrain
 
 PHYSICS_FIELDS = {
     "outcome",
@@ -259,7 +260,7 @@ def test_same_seed_same_physics_and_random_controller_runs():
 
 
 def test_virtual_obstacles_are_blocked_for_the_sensing_policy(monkeypatch):
-    import sim.validation as sv
+    import sim.validation_drive as sv
 
     seen = []
     real = sv._observation
