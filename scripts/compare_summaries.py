@@ -5,7 +5,10 @@ only the wall-clock measurements differ. Left out wherever they appear (any dept
 ``wall_s``, ``real_time_factor``, ``timing_s`` (wall seconds per section), ``render_worker_busy_s`` and
 ``render_worker_cpu_s``.
 
-    python -m scripts.compare_summaries BEFORE/summary.json AFTER/summary.json
+    python -m scripts.compare_summaries BEFORE/summary.json AFTER/summary.json [--ignore KEY ...]
+
+``--ignore KEY`` leaves out one more key (e.g. ``command`` for two validation.json files written to
+different folders). Works on any two JSON files (validation.json too).
 
 Prints ``same`` (exit 0) or one line per difference, ``path: before != after`` (exit 1); exit 2 when a
 file is missing or not JSON.
@@ -25,12 +28,12 @@ WALL_KEYS = frozenset(
 """Keys whose values are wall-clock measurements (never the same twice)."""
 
 
-def strip_wall(doc: Any) -> Any:
-    """``doc`` without the wall-clock keys (:data:`WALL_KEYS`), at any depth."""
+def strip_wall(doc: Any, ignore: frozenset[str] = WALL_KEYS) -> Any:
+    """``doc`` without the keys in ``ignore`` (default: :data:`WALL_KEYS`), at any depth."""
     if isinstance(doc, dict):
-        return {k: strip_wall(v) for k, v in doc.items() if k not in WALL_KEYS}
+        return {k: strip_wall(v, ignore) for k, v in doc.items() if k not in ignore}
     if isinstance(doc, list):
-        return [strip_wall(v) for v in doc]
+        return [strip_wall(v, ignore) for v in doc]
     return doc
 
 
@@ -56,11 +59,11 @@ def differences(a: Any, b: Any, path: str = "") -> list[str]:
     return [] if a == b else [f"{path}: {json.dumps(a)} != {json.dumps(b)}"]
 
 
-def compare_files(before: Path, after: Path) -> list[str]:
-    """The differences between two summary files, wall-clock keys left out."""
+def compare_files(before: Path, after: Path, ignore: frozenset[str] = frozenset()) -> list[str]:
+    """The differences between two summary files, wall-clock keys and ``ignore`` left out."""
     docs = []
     for p in (before, after):
-        docs.append(strip_wall(json.loads(Path(p).read_text(encoding="utf-8"))))
+        docs.append(strip_wall(json.loads(Path(p).read_text(encoding="utf-8")), WALL_KEYS | ignore))
     return differences(docs[0], docs[1])
 
 
@@ -69,9 +72,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="compare_summaries", description=__doc__.splitlines()[0])
     ap.add_argument("before", type=Path)
     ap.add_argument("after", type=Path)
+    ap.add_argument("--ignore", action="append", default=[], metavar="KEY", help="one more key to leave out")
     args = ap.parse_args(argv)
     try:
-        diffs = compare_files(args.before, args.after)
+        diffs = compare_files(args.before, args.after, frozenset(args.ignore))
     except (OSError, ValueError) as exc:
         print(f"compare_summaries: {exc}", file=sys.stderr)
         return 2
