@@ -17,6 +17,7 @@ from functools import cached_property
 import numpy as np
 
 from models.errors import InputError
+from models.registry import Registry
 
 
 @dataclass(frozen=True)
@@ -150,14 +151,19 @@ def _explicit(n: int, rng: np.random.Generator, edges) -> frozenset[tuple[int, i
     return _normalise(edges, n)
 
 
-TOPOLOGIES: dict[str, Callable[[int, np.random.Generator, Sequence], frozenset[tuple[int, int]]]] = {
-    "complete": _complete,
-    "star": _star,
-    "ring": _ring,
-    "line": _line,
-    "random": _random,
-    "explicit": _explicit,
-}
+#: Topologies by name: ``(n, rng, edges) -> edge set``.
+TOPOLOGIES: Registry[Callable[[int, np.random.Generator, Sequence], frozenset[tuple[int, int]]]] = Registry(
+    "topology",
+    {
+        "complete": _complete,
+        "star": _star,
+        "ring": _ring,
+        "line": _line,
+        "random": _random,
+        "explicit": _explicit,
+    },
+    field="comm.topology",
+)
 
 
 def make_comm_graph(
@@ -173,11 +179,7 @@ def make_comm_graph(
     takes ``edges`` (pairs of agent indices) and must be connected. ``edges`` with any other
     topology is an error, as in the scenario file. The star's hub is agent 0.
     """
-    if topology not in TOPOLOGIES:
-        raise InputError(
-            f"unknown topology {topology!r}; expected one of {sorted(TOPOLOGIES)}",
-            field="comm.topology",
-        )
+    build = TOPOLOGIES.get(topology)
     if not isinstance(n, int | np.integer) or n < 1:
         raise InputError(f"expected a number of agents >= 1, got {n!r}", field="comm.n")
     edges = list(edges)
@@ -186,7 +188,7 @@ def make_comm_graph(
             f"edges are only read with topology 'explicit', got topology {topology!r}",
             field="comm.edges",
         )
-    graph = CommGraph(int(n), TOPOLOGIES[topology](int(n), rng, edges))
+    graph = CommGraph(int(n), build(int(n), rng, edges))
     if not graph.is_connected():
         raise InputError(
             f"the comm graph {sorted(graph.edges)} on {n} agents is not connected",

@@ -45,6 +45,7 @@ from mission.astar import astar
 from mission.grid import Grid, point_free, segment_free
 from mission.problem import PlanningProblem
 from models.errors import PlanningError
+from models.registry import Registry
 
 
 @dataclass(frozen=True)
@@ -290,11 +291,15 @@ def _sampling(make_planner: Callable, name: str) -> Callable[..., Estimate]:
 
 
 #: Estimators by name. ``astar`` is the exact grid A* (centre to centre) for comparison.
-ESTIMATORS: dict[str, Callable[..., Estimate]] = {
-    "rrtstar": _sampling(_make_rrtstar, "rrtstar"),
-    "prm": _sampling(_make_prm, "prm"),
-    "astar": _astar_estimate,
-}
+ESTIMATORS: Registry[Callable[..., Estimate]] = Registry(
+    "estimator",
+    {
+        "rrtstar": _sampling(_make_rrtstar, "rrtstar"),
+        "prm": _sampling(_make_prm, "prm"),
+        "astar": _astar_estimate,
+    },
+    error=PlanningError,
+)
 
 
 def estimate_path(
@@ -322,8 +327,7 @@ def estimate_path(
         config: further options (:class:`SamplingConfig`).
     """
     t_start = time.perf_counter()
-    if planner not in ESTIMATORS:
-        raise PlanningError(f"unknown estimator {planner!r}; expected one of {sorted(ESTIMATORS)}")
+    estimate = ESTIMATORS.get(planner)
     if (
         isinstance(budget_s, bool)
         or not isinstance(budget_s, (int, float))
@@ -342,7 +346,7 @@ def estimate_path(
     problem = PlanningProblem(grid, start_xy, goal_xy)
     if config.direct and grid.segment_free(problem.start_xy, problem.goal_xy):
         return _result([problem.start_xy, problem.goal_xy], t_start, planner, method="direct")
-    return ESTIMATORS[planner](
+    return estimate(
         problem,
         budget_s=float(budget_s),
         seed=int(seed),

@@ -49,6 +49,7 @@ from mission.grid import Grid, center_of
 from mission.sampling import estimate_path
 from mission.traversability import neighbour_tau, tau_window
 from models.errors import InputError, PlanningError, RunError
+from models.registry import Registry
 from models.terrain import procedural
 from policies.grid4 import MOVES, step_distances
 from policies.tiles import CELL_SIZE_M, load_tile, resolve_sources
@@ -133,10 +134,7 @@ class NavConfig:
     def __post_init__(self) -> None:
         if isinstance(self.size, bool) or not isinstance(self.size, int) or self.size < 3:
             raise InputError(f"expected an integer >= 3 cells, got {self.size!r}", field="size")
-        if self.variant not in OBSERVATIONS:
-            raise InputError(
-                f"unknown variant {self.variant!r}; expected one of {sorted(OBSERVATIONS)}", field="variant"
-            )
+        OBSERVATIONS.check(self.variant)
         if not 0.0 <= self.obstacle_fraction < 0.6:
             raise InputError(
                 f"expected a fraction in [0, 0.6), got {self.obstacle_fraction!r}", field="obstacle_fraction"
@@ -317,11 +315,15 @@ def _patch_obs(env: TerrainNavEnv) -> np.ndarray:
 
 
 #: Observation variants by name: (space builder, observation builder).
-OBSERVATIONS: dict[str, tuple[Any, Any]] = {
-    "thesis": (_thesis_space, _thesis_obs),
-    "patch": (_patch_space, _patch_obs),
-    "scalar": (_scalar_space, _scalar_obs),
-}
+OBSERVATIONS: Registry[tuple[Any, Any]] = Registry(
+    "observation variant",
+    {
+        "thesis": (_thesis_space, _thesis_obs),
+        "patch": (_patch_space, _patch_obs),
+        "scalar": (_scalar_space, _scalar_obs),
+    },
+    field="variant",
+)
 
 
 # ------------------------------------------------------------------------------------------------------

@@ -16,12 +16,14 @@ from __future__ import annotations
 import json
 import math
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from models.errors import InputError, RunError
+from models.registry import Registry
 from policies.grid4 import MOVES, cheapest_path
 
 #: Folder of the shipped weights.
@@ -265,19 +267,22 @@ def _plain(cls):
     return make
 
 
-#: Policy makers by name; each takes an optional weights path.
-POLICIES = {
-    "q": _learned("q"),
-    "dqn": _learned("dqn"),
-    "a2c": _learned("a2c"),
-    "astar": _plain(AstarPolicy),
-    "greedy": _plain(GreedyPolicy),
-    "random": _plain(RandomPolicy),
-}
+#: Policy makers by name; each takes an optional weights path. Every name is a controller of
+#: :data:`mission.names.CONTROLLERS` marked ``policy`` (tests/test_registries.py checks both ways).
+POLICIES: Registry[Callable[[str | Path | None], Policy]] = Registry(
+    "policy",
+    {
+        "q": _learned("q"),
+        "dqn": _learned("dqn"),
+        "a2c": _learned("a2c"),
+        "astar": _plain(AstarPolicy),
+        "greedy": _plain(GreedyPolicy),
+        "random": _plain(RandomPolicy),
+    },
+    field="policy",
+)
 
 
 def load_policy(name: str, weights: str | Path | None = None) -> Policy:
     """The policy registered as ``name`` (learned ones from ``weights`` or the shipped file)."""
-    if name not in POLICIES:
-        raise InputError(f"unknown policy {name!r}; expected one of {sorted(POLICIES)}", field="policy")
-    return POLICIES[name](weights)
+    return POLICIES.get(name)(weights)

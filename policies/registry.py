@@ -12,13 +12,17 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from models.errors import InputError
+from models.registry import Registry
 
-#: Env id -> observation variant.
-ENV_IDS: dict[str, str] = {
-    "mps/TerrainNav-v0": "thesis",
-    "mps/TerrainNavPatch-v0": "patch",
-}
+#: Env id -> observation variant (a name of :data:`policies.env.OBSERVATIONS`).
+ENV_IDS: Registry[str] = Registry(
+    "env id",
+    {
+        "mps/TerrainNav-v0": "thesis",
+        "mps/TerrainNavPatch-v0": "patch",
+    },
+    field="env_id",
+)
 
 
 def register_envs() -> None:
@@ -32,12 +36,3 @@ def register_envs() -> None:
                 disable_env_checker=True,
             )
 
-
-def env_id_of(variant: str) -> str:
-    """The env id of an observation variant (InputError listing the valid ones)."""
-    for env_id, v in ENV_IDS.items():
-        if v == variant:
-            return env_id
-    raise InputError(
-        f"unknown variant {variant!r}; expected one of {sorted(ENV_IDS.values())}", field="variant"
-    )

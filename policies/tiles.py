@@ -17,12 +17,15 @@ from __future__ import annotations
 
 import functools
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from models.errors import InputError
+from models.registry import Registry
+from models.sources import DEM_SOURCES
 
 #: Cell size of every RL grid, metres (the DEM tiles are 1 m LiDAR products).
 CELL_SIZE_M = 1.0
@@ -35,8 +38,8 @@ TRAIN_FILES: tuple[str, ...] = (
 )
 EVAL_FILES: tuple[str, ...] = ("pypi_lidar/dem.tif",)
 
-#: Named sources besides a DEM path and the split names.
-NAMED_SOURCES = ("train", "eval", "builtin", "procedural", "flat")
+#: Named sources (the names of :data:`models.sources.DEM_SOURCES`); any other source is a DEM path.
+NAMED_SOURCES = DEM_SOURCES.names()
 
 
 @dataclass(frozen=True)
@@ -128,6 +131,21 @@ def split_sources(split: str) -> tuple[str, ...]:
     raise InputError(f"unknown split {split!r}; expected 'train' or 'eval'", field="split")
 
 
+#: How each named source resolves: ``() -> (DEM sources, procedural terrain mixed in)``. Every name
+#: of :data:`models.sources.DEM_SOURCES` has one (tests/test_registries.py checks it).
+TILE_SOURCES: Registry[Callable[[], tuple[tuple[str, ...], bool]]] = Registry(
+    "DEM source",
+    {
+        "train": lambda: (split_sources("train"), True),
+        "eval": lambda: (split_sources("eval"), False),
+        "builtin": lambda: (("builtin",), False),
+        "procedural": lambda: ((), True),
+        "flat": lambda: ((), False),
+    },
+    field="dem",
+)
+
+
 def resolve_sources(source: str) -> tuple[tuple[str, ...], bool]:
     """DEM sources and whether procedural terrain is mixed in, for a source name or a DEM path.
 
@@ -135,14 +153,8 @@ def resolve_sources(source: str) -> tuple[tuple[str, ...], bool]:
     built-in DEM; ``procedural`` -> procedural only; ``flat`` -> neither (level ground); otherwise a DEM
     file path (InputError when it does not exist).
     """
-    if source == "train":
-        return split_sources("train"), True
-    if source == "eval":
-        return split_sources("eval"), False
-    if source == "builtin":
-        return ("builtin",), False
-    if source in ("procedural", "flat"):
-        return (), source == "procedural"
+    if source in TILE_SOURCES:
+        return TILE_SOURCES[source]()
     if not Path(source).is_file():
         raise InputError(f"{source!r} is neither a DEM file nor one of {list(NAMED_SOURCES)}", field="dem")
     return (str(source),), False

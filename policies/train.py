@@ -36,11 +36,13 @@ from typing import Any
 
 import numpy as np
 
+from mission.names import learned_controllers
 from models.errors import InputError
-from policies.env import NavConfig, TerrainNavEnv
+from policies.env import OBSERVATIONS, NavConfig, TerrainNavEnv
 from policies.tiles import tau_model_id
 
-ALGOS = ("q", "dqn", "a2c")
+#: The learners (the learned controllers of :data:`mission.names.CONTROLLERS`).
+ALGOS = learned_controllers()
 Q_MODES = ("varied", "fixed")
 #: Fixed-environment tabular Q: epsilon decays over this many steps per cell of map side (2000 at 20x20).
 FIXED_EPSILON_DECAY = 100
@@ -115,6 +117,7 @@ class TrainConfig:
             raise InputError(f"expected 'subproc' or 'dummy', got {self.vec!r}", field="vec")
         if not isinstance(self.n_envs, int) or self.n_envs < 1:
             raise InputError(f"expected an integer >= 1, got {self.n_envs!r}", field="n_envs")
+        OBSERVATIONS.check(self.variant)
         if self.algo == "q" and self.variant != "thesis":
             raise InputError("tabular Q discretises the thesis state only", field="variant")
 

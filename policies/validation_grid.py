@@ -32,25 +32,25 @@ import numpy as np
 from mission.features import slope_map_deg
 from mission.ga import WalkConfig, astar_planner, walk
 from mission.grid import cell_of, center_of
+from mission.names import CONTROLLERS as CONTROLLER_REGISTRY
+from mission.names import route_controllers
 from mission.robot_limits import RobotLimits, first_violation
 from models.errors import InputError
 from policies.env import Layout, NavConfig, TerrainNavEnv
 from policies.evaluate import run_episode
 from policies.policy import POLICIES, Policy
 
-#: Every controller name ``mps validate`` accepts.
-CONTROLLERS: tuple[str, ...] = ("astar", "a2c", "dqn", "q", "ga", "greedy", "random")
+#: Every controller name ``mps validate`` accepts, in the order that seeds their episodes.
+CONTROLLERS: tuple[str, ...] = CONTROLLER_REGISTRY.names()
 
 #: Controllers whose physics run follows a route planned on the grid (the others decide per cell).
-ROUTE_CONTROLLERS: frozenset[str] = frozenset({"astar", "ga"})
+ROUTE_CONTROLLERS: frozenset[str] = route_controllers()
 
 
 def check_controller(name: str) -> str:
     """``name`` if it is a controller (InputError listing the valid ones otherwise)."""
-    if name not in CONTROLLERS or (name != "ga" and name not in POLICIES):
-        raise InputError(
-            f"unknown controller {name!r}; expected one of {list(CONTROLLERS)}", field="controller"
-        )
+    if CONTROLLER_REGISTRY.get(name).policy:
+        POLICIES.check(name)
     return name
 
 

@@ -37,12 +37,13 @@ REPO = Path(__file__).resolve().parents[1]
 
 from mission.astar import astar  # noqa: E402
 from mission.cbca import LAYOUTS, executed_conflicts, make_instance, run_cbca  # noqa: E402
+from mission.names import UGV_ESTIMATORS  # noqa: E402
 from mission.plan import plan_mission, plan_to_json  # noqa: E402
 from mission.scenario import load_scenario  # noqa: E402
 
 EXAMPLES = REPO / "examples"
 MAPS = ("empty", "simple", "complex")
-ESTIMATORS = ("rrtstar", "prm", "dijkstra")
+ESTIMATORS = UGV_ESTIMATORS.names()
 
 
 def _stats(xs) -> dict:

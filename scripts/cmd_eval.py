@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from scripts.cli_args import add_planner, dem_names
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``eval`` subcommand."""
@@ -30,17 +32,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--dem",
         default="eval",
         metavar="SOURCE",
-        help="eval (held-out tile, default), train, builtin, procedural, flat or a DEM path",
+        help=f"{dem_names('eval')} or a DEM path (default eval, the held-out tile)",
     )
     p.add_argument("--size", type=int, default=20, metavar="N", help="map side in cells (default 20)")
     p.add_argument("--episodes", type=int, default=100, metavar="E", help="episodes (default 100)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the episode draws (default 0)")
-    p.add_argument(
-        "--planner",
-        default="rrtstar",
-        choices=["rrtstar", "astar", "prm"],
-        help="approximate-path planner (default rrtstar)",
-    )
+    add_planner(p, "approximate-path planner (default rrtstar)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (checked before any episode)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -9,6 +9,9 @@ from __future__ import annotations
 import argparse
 import json
 
+from mission.names import learned_controllers
+from scripts.cli_args import add_planner
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``train`` subcommand."""
@@ -18,7 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Train tabular Q, DQN or A2C on the terrain-navigation MDP of thesis 3.4 (train "
         "tiles + procedural terrain) and write the model, logs and curves.png into --out.",
     )
-    p.add_argument("algo", choices=["q", "dqn", "a2c"], help="learner")
+    p.add_argument("algo", choices=learned_controllers(), help="learner")
     p.add_argument("--size", type=int, default=20, metavar="N", help="map side in cells (default 20)")
     p.add_argument(
         "--out", required=True, metavar="DIR", help="output folder (made once the settings are accepted)"
@@ -28,8 +31,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--variant",
         default="thesis",
-        choices=["thesis", "patch", "scalar"],
-        help="observation variant (scalar: the angle-as-one-number ablation)",
+        metavar="NAME",
+        help="observation variant: thesis (default), patch, scalar (the angle-as-one-number ablation)",
     )
     p.add_argument(
         "--source",
@@ -37,12 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="SRC",
         help="training terrain: train (default), procedural, builtin, flat or a DEM path",
     )
-    p.add_argument(
-        "--planner",
-        default="rrtstar",
-        choices=["rrtstar", "astar", "prm"],
-        help="approximate-path planner (default rrtstar, as the thesis)",
-    )
+    add_planner(p, "approximate-path planner (default rrtstar, as the thesis)")
     p.add_argument("--n-envs", type=int, default=16, metavar="E", help="parallel envs (default 16)")
     p.add_argument(
         "--vec",

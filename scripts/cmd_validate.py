@@ -11,6 +11,9 @@ import shlex
 import sys
 from pathlib import Path
 
+from mission.names import CONTROLLERS
+from scripts.cli_args import add_planner, dem_names
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``validate`` subcommand."""
@@ -26,14 +29,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="append",
         required=True,
         metavar="NAME",
-        help="astar, a2c, dqn, q, ga (also greedy, random); repeat for several",
+        help=f"one of {', '.join(CONTROLLERS)}; repeat for several",
     )
     p.add_argument(
         "--dem",
         action="append",
         required=True,
         metavar="SOURCE",
-        help="a DEM file, or builtin, procedural, flat, eval, train; repeat for several",
+        help=f"a DEM file, or {dem_names()}; repeat for several",
     )
     p.add_argument("--episodes", type=int, default=10, metavar="N", help="episodes per tile (default 10)")
     p.add_argument("--size", type=int, default=30, metavar="N", help="crop side in 1 m cells (default 30)")
@@ -53,12 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="share of cells under virtual (known, non-physical) obstacles (default 0)",
     )
     p.add_argument("--speed", type=float, default=1.0, metavar="M/S", help="UGV cruise speed (default 1)")
-    p.add_argument(
-        "--planner",
-        default="rrtstar",
-        choices=["rrtstar", "astar", "prm"],
-        help="approximate-path planner of the policies (default rrtstar, as in training)",
-    )
+    add_planner(p, "approximate-path planner of the policies (default rrtstar, as in training)")
     p.add_argument(
         "--robot-limits",
         type=Path,

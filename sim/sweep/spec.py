@@ -27,8 +27,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from mission.names import CONTROLLERS
 from mission.scenario import parse_toml, read_text
 from models.errors import InputError, ScenarioError
+from models.sources import DEM_SOURCES
 from sim.sweep.overrides import build_scenario, read_base
 
 COMMANDS = ("plan", "run", "validate")
@@ -49,7 +51,7 @@ VALIDATE_KEYS: dict[str, type | tuple[type, ...]] = {
     "validate.path_planner": str,
     "validate.speed_mps": (int, float),
 }
-NAMED_DEMS = ("builtin", "flat", "procedural", "eval", "train")
+NAMED_DEMS = DEM_SOURCES.names()
 
 
 @dataclass(frozen=True)
@@ -174,14 +176,12 @@ def _check_validate_keys(fixed: dict[str, Any], axes: dict[str, tuple[Any, ...]]
         if key not in fixed and key not in axes:
             raise fail(key, "missing; a validate sweep needs it in [set] or [axes]")
     dems = list(axes.get("validate.dem", ())) + ([fixed["validate.dem"]] if "validate.dem" in fixed else [])
-    from policies.validation_grid import check_controller
-
     ctrls = list(axes.get("validate.controller", ())) + (
         [fixed["validate.controller"]] if "validate.controller" in fixed else []
     )
     for c in ctrls:
         try:
-            check_controller(c)
+            CONTROLLERS.check(c)
         except InputError as exc:
             raise fail("validate.controller", str(exc)) from None
     return dems
