@@ -27,6 +27,7 @@ from mission.bids import BidAgent, BidTask, euclidean  # noqa: E402
 from mission.comm import make_comm_graph  # noqa: E402
 from mission.greedy import run_greedy  # noqa: E402
 from mission.iaca import run_iaca  # noqa: E402
+from mission.instances import random_team  # noqa: E402
 from mission.optimum import optimum_exhaustive, optimum_milp  # noqa: E402
 
 SIZES = ((4, 6), (10, 30), (50, 200))
@@ -121,27 +122,7 @@ def bench_quality(n_instances: int = 300, seed: int = 0) -> dict:
     rng = np.random.default_rng(seed)
     for _ in range(n_instances):
         m, t = int(rng.integers(1, 5)), int(rng.integers(1, 7))
-        agents = [
-            BidAgent(
-                i,
-                f"a{i}",
-                str(rng.choice(["uav", "ugv"])),
-                tuple(rng.uniform(0, 40, 2)),
-                1.0,
-                int(rng.integers(1, 4)),
-            )
-            for i in range(m)
-        ]
-        tasks = [
-            BidTask(
-                j,
-                f"t{j}",
-                str(rng.choice(["uav", "ugv", "any"])),
-                tuple(rng.uniform(0, 40, 2)),
-                float(rng.uniform(20, 200)),
-            )
-            for j in range(t)
-        ]
+        agents, tasks = random_team(rng, m, t, extent_m=40.0, max_bundle=3)
         graph = make_comm_graph("random", m, rng=rng)
         res = run_iaca(agents, tasks, euclidean, graph, discount=0.95, rng=rng)
         t0 = time.perf_counter()

@@ -6,38 +6,18 @@ import numpy as np
 import pytest
 
 from mission.bids import BidAgent, BidTask, can_take, euclidean
-from mission.comm import TOPOLOGIES, make_comm_graph
+from mission.comm import make_comm_graph
 from mission.greedy import run_greedy
 from mission.iaca import Attack, run_iaca
+from mission.instances import random_team, random_topology_graph
 from models.errors import InputError, PlanningError
 
 
 def random_instance(seed: int, min_agents: int = 2, max_agents: int = 6, max_tasks: int = 14):
     rng = np.random.default_rng(1000 + seed)
     m, t = int(rng.integers(min_agents, max_agents + 1)), int(rng.integers(1, max_tasks + 1))
-    agents = [
-        BidAgent(
-            i,
-            f"a{i}",
-            str(rng.choice(["uav", "ugv"])),
-            tuple(rng.uniform(0, 60, 2)),
-            1.0,
-            int(rng.integers(1, 5)),
-        )
-        for i in range(m)
-    ]
-    tasks = [
-        BidTask(
-            j,
-            f"t{j}",
-            str(rng.choice(["uav", "ugv", "any"])),
-            tuple(rng.uniform(0, 60, 2)),
-            float(rng.uniform(20, 200)),
-        )
-        for j in range(t)
-    ]
-    topology = str(rng.choice(sorted(set(TOPOLOGIES) - {"explicit"})))
-    return agents, tasks, make_comm_graph(topology, m, rng=rng), rng
+    agents, tasks = random_team(rng, m, t)
+    return agents, tasks, random_topology_graph(rng, m), rng
 
 
 def valid(agents, tasks, res, dropped=()):

@@ -8,6 +8,7 @@ import pytest
 from mission.bids import BidAgent, BidTask, bundle_score, can_take, euclidean
 from mission.comm import make_comm_graph
 from mission.iaca import run_iaca
+from mission.instances import random_team
 from mission.optimum import optimum_exhaustive, optimum_milp
 from models.errors import InputError
 
@@ -15,27 +16,9 @@ from models.errors import InputError
 def small_instance(seed: int):
     rng = np.random.default_rng(5000 + seed)
     m, t = int(rng.integers(1, 5)), int(rng.integers(1, 7))
-    agents = [
-        BidAgent(
-            i,
-            f"a{i}",
-            str(rng.choice(["uav", "ugv"])),
-            tuple(rng.uniform(0, 40, 2)),
-            float(rng.choice([1.0, 1.0, 2.0])),
-            int(rng.integers(1, 4)),
-        )
-        for i in range(m)
-    ]
-    tasks = [
-        BidTask(
-            j,
-            f"t{j}",
-            str(rng.choice(["uav", "ugv", "any"])),
-            tuple(rng.uniform(0, 40, 2)),
-            float(rng.uniform(20, 200)),
-        )
-        for j in range(t)
-    ]
+    agents, tasks = random_team(
+        rng, m, t, extent_m=40.0, max_bundle=3, speed=lambda g: g.choice([1.0, 1.0, 2.0])
+    )
     return agents, tasks, make_comm_graph("random", m, rng=rng), rng
 
 
