@@ -1,5 +1,8 @@
 """``mps eval --policy NAME [--weights FILE] [--stochastic] --dem SOURCE --size N --episodes E --out DIR``.
 
+Evaluate a policy on seeded terrain-navigation episodes against the 4-connected optimum; writes eval.json
+(episodes and aggregates) into --out.
+
 Runs seeded episodes of a policy (q, dqn, a2c, astar, greedy, random) and writes eval.json
 (:mod:`policies.evaluate`); prints the aggregate.
 """
@@ -11,15 +14,11 @@ from pathlib import Path
 
 from scripts.cli_args import add_planner, dem_names
 
+HELP = "evaluate a local planner on seeded episodes and write eval.json"
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``eval`` subcommand."""
-    p = subparsers.add_parser(
-        "eval",
-        help="evaluate a local planner on seeded episodes and write eval.json",
-        description="Evaluate a policy on seeded terrain-navigation episodes against the 4-connected "
-        "optimum; writes eval.json (episodes and aggregates) into --out.",
-    )
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``mps eval``."""
     p.add_argument(
         "--policy",
         required=True,
@@ -40,7 +39,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_planner(p, "approximate-path planner (default rrtstar)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (checked before any episode)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,5 +1,8 @@
 """``mps fuzzy --out DIR [--config FILE]``: plot the fuzzy traversability model.
 
+Plot the Mamdani traversability model: the slope, roughness and tau membership functions and the tau surface
+over slope x roughness, as PNGs in DIR.
+
 Writes ``membership_slope.png``, ``membership_roughness.png``, ``membership_tau.png`` (the sets of
 each variable), ``tau_surface.png`` (tau over slope x roughness, from the fast path) and
 ``fuzzy_config.json`` (the configuration that was plotted; loadable with ``--config``).
@@ -13,15 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
+HELP = "plot the fuzzy traversability model (membership functions, tau surface)"
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``fuzzy`` subcommand."""
-    p = subparsers.add_parser(
-        "fuzzy",
-        help="plot the fuzzy traversability model (membership functions, tau surface)",
-        description="Plot the Mamdani traversability model: the slope, roughness and tau membership "
-        "functions and the tau surface over slope x roughness, as PNGs in DIR.",
-    )
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``mps fuzzy``."""
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument(
         "--config",
@@ -29,7 +28,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FILE",
         help="a fuzzy model .toml/.json (the layout of fuzzy_config.json); default: built-in",
     )
-    p.set_defaults(func=run)
 
 
 def _plot_sets(var, path: Path, xmax: float | None = None) -> None:

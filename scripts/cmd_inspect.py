@@ -1,24 +1,22 @@
-"""`mps inspect FILE.mcap [--json]`: channels, schemas, message counts, time span of a run log."""
+"""`mps inspect FILE.mcap [--json]`: channels, schemas, message counts, time span of a run log.
+
+Print the channels of an MCAP file with their schemas, message counts and time span (sim time). A file cut
+short at any byte (a killed run) is read up to its last complete chunk and reported as TRUNCATED; that is
+not an error. A file that does not start with the MCAP magic bytes exits 2.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 
+HELP = "summarise an MCAP run log (channels, schemas, counts, time span)"
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``inspect`` subcommand."""
-    p = subparsers.add_parser(
-        "inspect",
-        help="summarise an MCAP run log (channels, schemas, counts, time span)",
-        description="Print the channels of an MCAP file with their schemas, message counts and "
-        "time span (sim time). A file cut short at any byte (a killed run) is read up to its last "
-        "complete chunk and reported as TRUNCATED; that is not an error. A file that does not start "
-        "with the MCAP magic bytes exits 2.",
-    )
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``mps inspect``."""
     p.add_argument("file", metavar="FILE.mcap", help="the MCAP file (e.g. out/run.mcap)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,5 +1,8 @@
 """``mps plan SCENARIO --out DIR``: allocation and paths on the grid, no physics.
 
+Allocate the scenario's tasks with IACA, plan A* paths, run situation assessment and CBCA, and write
+DIR/plan.json and DIR/plan.png.
+
 Writes ``DIR/plan.json`` (SCENARIO.md "plan.json", extras in docs/planning.md) and ``DIR/plan.png``.
 Bad input exits 2 with one line; a planning failure exits 1 (scripts/mps.py), a plan CBCA could not
 finish included (mission.plan.truncation): then nothing is written, and a ``plan.json`` or
@@ -12,20 +15,15 @@ import argparse
 import sys
 from pathlib import Path
 
+HELP = "allocate tasks (IACA) and plan conflict-free paths; writes plan.json and plan.png"
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``plan`` subcommand."""
-    p = subparsers.add_parser(
-        "plan",
-        help="allocate tasks (IACA) and plan conflict-free paths; writes plan.json and plan.png",
-        description="Allocate the scenario's tasks with IACA, plan A* paths, run situation "
-        "assessment and CBCA, and write DIR/plan.json and DIR/plan.png.",
-    )
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``mps plan``."""
     p.add_argument("scenario", type=Path, help="scenario file (TOML, SCENARIO.md)")
     p.add_argument("--out", required=True, help="output folder (created if missing)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.add_argument("--no-png", action="store_true", help="write plan.json only")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,5 +1,9 @@
 """``mps sweep SWEEP.toml --out DIR [--workers N] [--ray ADDRESS]``: many seeded runs over a grid.
 
+Run every cell x seed of a sweep file as a `plan` or `run` run (docs/sweeps.md), on local worker processes
+or as Ray tasks, streaming one row per run to DIR/results.parquet (CSV without pyarrow). Re-running the same
+command resumes: recorded runs are skipped.
+
 The sweep file (docs/sweeps.md) names a base scenario, the command of each run (plan, run,
 validate: refused in this build), the seeds per cell and the axes (dotted scenario keys). Rows stream to
 ``DIR/results.parquet`` (``results.csv`` without pyarrow) and ``DIR/results.jsonl``; running the
@@ -13,16 +17,11 @@ import argparse
 import sys
 from pathlib import Path
 
+HELP = "run a grid of seeded plans/runs (locally or on Ray); results.parquet, resumable"
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``sweep`` subcommand."""
-    p = subparsers.add_parser(
-        "sweep",
-        help="run a grid of seeded plans/runs (locally or on Ray); results.parquet, resumable",
-        description="Run every cell x seed of a sweep file as a `plan` or `run` run (docs/sweeps.md), on "
-        "local worker processes or as Ray tasks, streaming one row per run to DIR/results.parquet "
-        "(CSV without pyarrow). Re-running the same command resumes: recorded runs are skipped.",
-    )
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``mps sweep``."""
     p.add_argument("sweep", type=Path, help="sweep file (TOML, docs/sweeps.md)")
     p.add_argument("--out", required=True, help="results folder (created if missing)")
     p.add_argument(
@@ -42,7 +41,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-runs", type=int, default=None, help="stop after this many new runs (resume later)")
     p.add_argument("--csv", action="store_true", help="write results.csv even when pyarrow is present")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no closing line")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,5 +1,8 @@
 """``mps sweep-report DIR``: tables and plots of a sweep's results by axis, with 95 % intervals.
 
+Summarise DIR/results.* of `mps sweep`: success rate, mission time, score vs the optimum, collisions,
+re-auctions and messages by axis with 95 % confidence intervals.
+
 Writes ``DIR/report.md``, ``DIR/report.json`` and ``DIR/sweep_<axis>.png`` (sim/sweep_report.py).
 """
 
@@ -9,18 +12,13 @@ import argparse
 import sys
 from pathlib import Path
 
+HELP = "tables and plots of a sweep's results by axis (report.md, sweep_<axis>.png)"
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``sweep-report`` subcommand."""
-    p = subparsers.add_parser(
-        "sweep-report",
-        help="tables and plots of a sweep's results by axis (report.md, sweep_<axis>.png)",
-        description="Summarise DIR/results.* of `mps sweep`: success rate, mission time, score vs the "
-        "optimum, collisions, re-auctions and messages by axis with 95 %% confidence intervals.",
-    )
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``mps sweep-report``."""
     p.add_argument("dir", type=Path, help="the --out folder of `mps sweep`")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,5 +1,8 @@
 """``mps terrain DEM [--out DIR] [--cell-size M] [--json] [--quiet]``: a DEM tile's report and maps.
 
+Report a DEM tile (size, elevation range, slope statistics); with --out, write report.json, a hillshade and
+the slope/roughness/tau maps (.npy + .png, row 0 = south). DEM may be 'builtin'.
+
 Prints the tile report of :func:`models.dem.tile_report` (size, elevation range, slope statistics).
 With ``--out`` it writes ``report.json`` and ``height.png`` (hillshade), and, from the perception
 floor (``mission.traversability.tau_maps``), ``slope.npy``, ``roughness.npy``, ``tau.npy`` with a
@@ -26,15 +29,11 @@ MAPS = (  # (TauMaps field, file stem, colour-bar label, colormap)
 )
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``terrain`` subcommand."""
-    p = subparsers.add_parser(
-        "terrain",
-        help="report a DEM tile (size, elevation, slope) and write its maps",
-        description="Report a DEM tile (size, elevation range, slope statistics); with --out, "
-        "write report.json, a hillshade and the slope/roughness/tau maps (.npy + .png, row 0 = "
-        "south). DEM may be 'builtin'.",
-    )
+HELP = "report a DEM tile (size, elevation, slope) and write its maps"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``mps terrain``."""
     p.add_argument(
         "dem",
         metavar="DEM",
@@ -65,7 +64,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    p.set_defaults(func=run)
 
 
 def load(dem: str, cell_size: float | None, **holes: float | int | None) -> Terrain:

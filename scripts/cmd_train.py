@@ -1,5 +1,8 @@
 """``mps train {q,dqn,a2c} --size N --out DIR [--steps K] [--seed S] [--q-mode M] [--quiet]``: train.
 
+Train tabular Q, DQN or A2C on the terrain-navigation MDP of thesis 3.4 (train tiles + procedural terrain)
+and write the model, logs and curves.png into --out.
+
 Writes the model, its sidecar JSON, monitor.csv, progress.csv, evaluations.npz, checkpoints/, curves.png
 and train.json into DIR (:mod:`policies.train`); prints a one-line summary.
 """
@@ -12,15 +15,11 @@ import json
 from mission.names import learned_controllers
 from scripts.cli_args import add_planner
 
+HELP = "train a learned local planner (tabular Q, DQN or A2C) on terrain grids"
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``train`` subcommand."""
-    p = subparsers.add_parser(
-        "train",
-        help="train a learned local planner (tabular Q, DQN or A2C) on terrain grids",
-        description="Train tabular Q, DQN or A2C on the terrain-navigation MDP of thesis 3.4 (train "
-        "tiles + procedural terrain) and write the model, logs and curves.png into --out.",
-    )
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``mps train``."""
     p.add_argument("algo", choices=learned_controllers(), help="learner")
     p.add_argument("--size", type=int, default=20, metavar="N", help="map side in cells (default 20)")
     p.add_argument(
@@ -70,7 +69,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--hyper", default="{}", metavar="JSON", help="hyper-parameter overrides as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

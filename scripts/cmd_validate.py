@@ -1,5 +1,9 @@
 """``mps validate --controller NAME [--controller ...] --dem SOURCE [--dem ...] --episodes N --out DIR``.
 
+Hardware-realistic policy validation: each controller drives the physics UGV (LiDAR sensing, tip-over and
+stuck detection, wheel energy) and the grid abstraction over the same seeded episodes of real DEM tiles;
+writes validation.json, validation.md and plots into --out.
+
 Runs each controller on the physics UGV and on the grid over the same seeded start/goal pairs of each
 terrain source and writes validation.json, validation.md and plots (sim.validation, docs/validation.md).
 """
@@ -14,16 +18,11 @@ from pathlib import Path
 from mission.names import CONTROLLERS
 from scripts.cli_args import add_planner, dem_names
 
+HELP = "run controllers on the physics UGV and on the grid over the same episodes; compare"
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``validate`` subcommand."""
-    p = subparsers.add_parser(
-        "validate",
-        help="run controllers on the physics UGV and on the grid over the same episodes; compare",
-        description="Hardware-realistic policy validation: each controller drives the physics UGV (LiDAR "
-        "sensing, tip-over and stuck detection, wheel energy) and the grid abstraction over the same "
-        "seeded episodes of real DEM tiles; writes validation.json, validation.md and plots into --out.",
-    )
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``mps validate``."""
     p.add_argument(
         "--controller",
         action="append",
@@ -66,7 +65,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (checked before any drive)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
 
 
 def _weights(items: list[str]) -> tuple[tuple[str, str], ...]:

@@ -1,9 +1,11 @@
 """The `mps` console command: a registry of subcommands found as ``scripts/cmd_*.py`` modules.
 
-Each ``cmd_<name>.py`` defines ``register(subparsers)`` that adds its parser and sets ``func`` (a callable
-taking the parsed args and returning an exit status). Exit 0 on success, 2 on bad input (one readable line
-on stderr), 1 on a failure during the run, 130 on SIGINT or SIGTERM at any moment (models.signals; one
-line); ``--debug`` shows the traceback. ``args.command_line`` is the command as typed (for manifests).
+Each ``cmd_<name>.py`` is the subcommand ``<name>`` (underscores read as dashes): ``HELP`` is its line
+in ``mps --help``, the second paragraph of its docstring the description of ``mps <name> --help``,
+``add_arguments(parser)`` adds its arguments and ``run(args)`` runs it, returning an exit status. (A
+module may instead define ``register(subparsers)`` that adds its parser and sets ``func`` itself.)
+Exit 0 on success, 2 on bad input (one readable line on stderr), 1 on a failure during the run, 130 on
+SIGINT or SIGTERM at any moment (models.signals; one line); ``--debug`` shows the traceback. ``args.command_line`` is the command as typed (for manifests).
 """
 
 from __future__ import annotations
@@ -49,8 +51,23 @@ def build_parser() -> argparse.ArgumentParser:
     for info in sorted(pkgutil.iter_modules(scripts.__path__), key=lambda m: m.name):
         if info.name.startswith("cmd_"):
             module = importlib.import_module(f"scripts.{info.name}")
-            module.register(sub)
+            if hasattr(module, "add_arguments"):
+                p = sub.add_parser(
+                    info.name.removeprefix("cmd_").replace("_", "-"),
+                    help=module.HELP,
+                    description=description_of(module),
+                )
+                module.add_arguments(p)
+                p.set_defaults(func=module.run)
+            else:
+                module.register(sub)
     return parser
+
+
+def description_of(module) -> str:
+    """The second paragraph of ``module``'s docstring on one line (the ``--help`` description)."""
+    paragraphs = (module.__doc__ or "").split("\n\n")
+    return " ".join(paragraphs[1].split()) if len(paragraphs) > 1 else ""
 
 
 def main(argv: list[str] | None = None) -> int:
