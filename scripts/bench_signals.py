@@ -30,40 +30,8 @@ from pathlib import Path
 
 from sim.interrupt_probe import MomentMissed, finish, handlers_in_place, signal_again, spawn_mps, wait_for
 
-SMALL = """
-name = "bench-signals"
-seed = 5
-[terrain]
-source = "flat"
-size = [16, 16]
-[comm]
-topology = "complete"
-[allocation]
-ugv_estimator = "dijkstra"
-[run]
-time_limit_s = 40.0
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = [2.5, 2.5]
-speed = 1.5
-waypoints = [[9.5, 2.5]]
-[[agents]]
-name = "uav1"
-kind = "uav"
-start = [2.5, 12.5]
-speed = 3.0
-altitude = 3.0
-waypoints = [[10.5, 12.5]]
-[[tasks]]
-name = "t_ugv"
-kind = "ugv"
-position = [9.5, 2.5]
-[[tasks]]
-name = "t_uav"
-kind = "uav"
-position = [10.5, 12.5]
-"""
+#: The tiny scenario every signalled command runs (scripts/bench_signals.toml).
+SMALL = (Path(__file__).resolve().parent / "bench_signals.toml").read_text(encoding="utf-8")
 
 
 def commands(work: Path) -> dict[str, list[str]]:
@@ -75,18 +43,7 @@ def commands(work: Path) -> dict[str, list[str]]:
     return {
         "run": ["run", str(scenario), "--duration", "3", "--no-render", "--quiet"],
         "sim": ["sim", str(scenario), "--duration", "3", "--size", "160x128", "--fps", "10", "--quiet"],
-        "validate": [
-            "validate",
-            "--controller",
-            "astar",
-            "--dem",
-            "flat",
-            "--size",
-            "12",
-            "--episodes",
-            "2",
-            "--quiet",
-        ],
+        "validate": "validate --controller astar --dem flat --size 12 --episodes 2 --quiet".split(),
         "train": ["train", "q", "--size", "6", "--steps", "1000", "--quiet"],
         "sweep": ["sweep", str(sweep), "--workers", "0", "--quiet"],
     }

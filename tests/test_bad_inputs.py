@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from run_scenarios import scenario_text
 
 from mission.scenario import MAX_GRID_CELLS, load_scenario
 from models.errors import ScenarioError, TerrainError
@@ -14,21 +15,7 @@ from scripts.mps import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SCENARIO = """\
-name = "bad-inputs"
-seed = 1
-[terrain]
-source = "flat"
-size = [10, 12]
-[obstacles]
-cells = [[8, 8]]
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = [2.5, 2.5]
-[[tasks]]
-position = [6.5, 6.5]
-"""
+SCENARIO = scenario_text("bad_inputs")
 
 
 def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from run_scenarios import scenario_text
 
 from mission.bids import (
     BidAgent,
@@ -196,28 +197,7 @@ def test_max_iterations_stops_early():
 
 
 def test_team_from_scenario():
-    text = """
-name = "t"
-seed = 1
-[terrain]
-source = "flat"
-size = [20, 20]
-[[agents]]
-name = "g"
-kind = "ugv"
-start = [1.5, 1.5]
-speed = 2.0
-bundle_limit = 2
-[[agents]]
-name = "u"
-kind = "uav"
-start = [3.5, 1.5]
-[[tasks]]
-name = "x"
-kind = "any"
-position = [10.5, 10.5]
-profit = 50.0
-"""
+    text = scenario_text("iaca_team")
     agents, tasks = team_from_scenario(parse_scenario(text))
     assert [(a.id, a.name, a.kind, a.speed, a.bundle_limit) for a in agents] == [
         (0, "g", "ugv", 2.0, 2),

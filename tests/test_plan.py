@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from run_scenarios import CORRIDOR_TEAM, DEAD_CORRIDOR, HAIRPIN
+from run_scenarios import CORRIDOR_TEAM, DEAD_CORRIDOR, HAIRPIN, scenario_text
 
 from mission.bids import BidAgent, BidTask, bundle_score
 from mission.cbca import executed_conflicts
@@ -29,58 +29,7 @@ TOP_KEYS = {
 }
 AGENT_KEYS = {"kind", "bundle", "estimate_m", "length_m", "path", "cells"}
 
-TEAM = """
-[[agents]]
-name = "uav1"
-kind = "uav"
-start = [2.5, 28.5]
-speed = 2.0
-bundle_limit = 2
-
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = [2.5, 2.5]
-bundle_limit = 2
-
-[[agents]]
-name = "ugv2"
-kind = "ugv"
-start = [28.5, 2.5]
-bundle_limit = 2
-
-[[tasks]]
-name = "a"
-kind = "uav"
-position = [20.5, 25.5]
-
-[[tasks]]
-name = "b"
-kind = "ugv"
-position = [8.5, 20.5]
-
-[[tasks]]
-name = "c"
-kind = "ugv"
-position = [25.5, 20.5]
-profit = 150.0
-
-[[tasks]]
-name = "d"
-kind = "any"
-position = [15.5, 10.5]
-
-[[tasks]]
-name = "e"
-kind = "any"
-position = [5.5, 12.5]
-profit = 60.0
-
-[[tasks]]
-name = "f"
-kind = "ugv"
-position = [28.5, 28.5]
-"""
+TEAM = scenario_text("plan_team")
 
 
 def _scenario(estimator="dijkstra", extra="", team=TEAM, seed=5, size=(32, 32), obstacles=None):

@@ -9,46 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from run_scenarios import DEAD_CORRIDOR, HAIRPIN
+from run_scenarios import DEAD_CORRIDOR, HAIRPIN, scenario_text
 
 from scripts.mps import main
 
 REPO = Path(__file__).resolve().parents[1]
 
-GOOD = """
-name = "cli-tiny"
-seed = 2
-[terrain]
-source = "procedural"
-size = [24, 24]
-relief_m = 3.0
-[obstacles]
-rects = [[10, 3, 12, 18]]
-[comm]
-topology = "line"
-[allocation]
-ugv_estimator = "dijkstra"
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = [2.5, 2.5]
-[[agents]]
-name = "uav1"
-kind = "uav"
-start = [20.5, 20.5]
-[[tasks]]
-name = "north"
-kind = "ugv"
-position = [5.5, 20.5]
-[[tasks]]
-name = "east"
-kind = "uav"
-position = [20.5, 5.5]
-[[tasks]]
-name = "mid"
-kind = "any"
-position = [12.5, 16.5]
-"""
+GOOD = scenario_text("plan_cli")
 
 
 def _write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:

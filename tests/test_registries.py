@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from run_scenarios import scenario_text
 
 from mission.comm import TOPOLOGIES, make_comm_graph
 from mission.names import (
@@ -38,20 +39,7 @@ REGISTRIES = {
     "env id": ENV_IDS,
 }
 
-SCENARIO = """
-seed = 1
-[terrain]
-source = "{source}"
-size = [12, 12]
-[allocation]
-ugv_estimator = "{estimator}"
-[[agents]]
-kind = "ugv"
-start = [1.5, 1.5]
-controller = "{controller}"
-[[tasks]]
-position = [9.5, 9.5]
-"""
+SCENARIO = scenario_text("registries_template")
 
 
 def scenario(source="flat", estimator="dijkstra", controller="astar") -> str:

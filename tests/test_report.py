@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from run_scenarios import scenario_text
 
 from models.errors import InputError
 
@@ -17,26 +18,7 @@ def run_dir(tmp_path_factory):
     from sim.episode import RunOptions, run_mission
     from sim.render import RenderConfig
 
-    text = """
-name = "report-run"
-seed = 2
-[terrain]
-source = "flat"
-size = [12, 12]
-[comm]
-topology = "complete"
-[allocation]
-ugv_estimator = "dijkstra"
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = [2.5, 2.5]
-speed = 1.5
-[[tasks]]
-name = "t1"
-kind = "ugv"
-position = [6.5, 2.5]
-"""
+    text = scenario_text("report_run")
     out = tmp_path_factory.mktemp("report")
     rc = RenderConfig(width=160, height=128, fps=4.0)
     run_mission(parse_scenario(text), out, RunOptions(quiet=True, render_config=rc))

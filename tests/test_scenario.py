@@ -5,42 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from run_scenarios import scenario_text
 
 from mission.scenario import load_scenario, parse_scenario
 from models.errors import InputError, ScenarioError
 
-BASE = """\
-name = "demo"
-seed = 3
-
-[terrain]
-source = "flat"
-cell_size = 1.0
-size = [20, 30]
-
-[comm]
-topology = "complete"
-
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = [2.5, 3.5]
-speed = 1.5
-bundle_limit = 2
-waypoints = [[10.0, 3.5], [10.0, 12.0]]
-
-[[agents]]
-name = "uav1"
-kind = "uav"
-start = [5.0, 5.0]
-altitude = 8.0
-
-[[tasks]]
-name = "t1"
-kind = "uav"
-position = [25.0, 15.0]
-profit = 50.0
-"""
+BASE = scenario_text("scenario_base")
 
 
 def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:

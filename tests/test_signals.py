@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from run_scenarios import SMALL
+from run_scenarios import SMALL, scenario_text
 
 from sim.interrupt_probe import (
     MomentMissed,
@@ -31,23 +31,7 @@ from sim.interrupt_probe import (
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="POSIX signals, /proc")
 
 LONG = SMALL.replace("time_limit_s = 40.0", "time_limit_s = 600.0").replace("[9.5, 2.5]", "[14.5, 14.5]")
-SIM = """
-name = "tiny-sim"
-seed = 3
-[terrain]
-source = "flat"
-size = [12, 12]
-[comm]
-topology = "complete"
-[run]
-time_limit_s = 600.0
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = [3.0, 3.0]
-speed = 0.3
-waypoints = [[9.0, 3.0], [9.0, 9.0], [3.0, 9.0]]
-"""
+SIM = scenario_text("signals_sim")
 
 
 def _wait_for(proc, ready, poll_s: float = 0.002) -> None:

@@ -7,43 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from run_scenarios import scenario_text
 
 from scripts.mps import main
 
-TINY = """\
-name = "tiny"
-seed = 3
-
-[terrain]
-source = "{source}"
-cell_size = 1.0
-size = [12, 12]
-
-[comm]
-topology = "complete"
-
-[run]
-time_limit_s = 2.0
-
-[[agents]]
-name = "ugv1"
-kind = "{kind}"
-start = {start}
-speed = 1.0
-waypoints = {waypoints}
-
-[[agents]]
-name = "uav1"
-kind = "uav"
-start = [6.0, 8.0]
-altitude = 2.0
-waypoints = [[7.0, 8.0]]
-
-[[tasks]]
-name = "t1"
-kind = "any"
-position = [9.0, 9.0]
-"""
+TINY = scenario_text("sim_cli_template")
 
 
 def scenario(tmp_path: Path, **kw) -> Path:

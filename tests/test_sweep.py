@@ -14,6 +14,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from run_scenarios import scenario_text
 
 from mission.scenario import load_scenario, parse_scenario
 from models.errors import InputError, ScenarioError
@@ -30,37 +31,7 @@ from sim.sweep.overrides import read_base
 
 ROOT = Path(__file__).resolve().parents[1]
 
-TINY = """
-name = "tiny"
-seed = 0
-[terrain]
-source = "flat"
-size = [12, 12]
-[comm]
-topology = "ring"
-[allocation]
-ugv_estimator = "dijkstra"
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = [1.5, 1.5]
-[[agents]]
-name = "ugv2"
-kind = "ugv"
-start = [10.5, 1.5]
-[[agents]]
-name = "uav1"
-kind = "uav"
-start = [5.5, 10.5]
-speed = 3.0
-[[tasks]]
-position = [3.5, 8.5]
-[[tasks]]
-position = [8.5, 8.5]
-kind = "ugv"
-[[tasks]]
-position = [6.5, 4.5]
-"""
+TINY = scenario_text("sweep_tiny")
 
 
 def write_sweep(tmp_path: Path, body: str, name: str = "sweep.toml") -> Path:

@@ -6,35 +6,14 @@ import json
 import math
 
 import pytest
+from run_scenarios import scenario_text
 
 from models.errors import InputError
 from scripts.mps import main
 from sim.sweep import load_sweep, run_sweep
 from sim.sweep_report import make_report, mean_ci, wilson
 
-TINY = """
-name = "tiny"
-[terrain]
-source = "flat"
-size = [12, 12]
-[comm]
-topology = "ring"
-[allocation]
-ugv_estimator = "dijkstra"
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = [1.5, 1.5]
-[[agents]]
-name = "uav1"
-kind = "uav"
-start = [5.5, 10.5]
-[[tasks]]
-position = [3.5, 8.5]
-[[tasks]]
-position = [8.5, 8.5]
-kind = "ugv"
-"""
+TINY = scenario_text("sweep_report_tiny")
 
 
 def write_sweep(tmp_path, body):
