@@ -84,22 +84,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"not JSON: {exc}", field="--hyper") from None
     if not isinstance(hyper, dict):
         raise InputError(f"expected a JSON object, got {args.hyper!r}", field="--hyper")
-    cfg = TrainConfig(
-        algo=args.algo,
-        size=args.size,
-        steps=args.steps,
-        seed=args.seed,
-        variant=args.variant,
-        source=args.source,
-        n_envs=args.n_envs,
-        vec=args.vec,
-        eval_freq=args.eval_freq,
-        eval_episodes=args.eval_episodes,
-        checkpoint_freq=args.checkpoint_freq,
-        env={"path_planner": args.planner},
-        hyper=hyper,
-        q_mode=args.q_mode,
-    )
+    same = "algo size steps seed variant source n_envs vec eval_freq eval_episodes checkpoint_freq q_mode"
+    flags = {k: getattr(args, k) for k in same.split()}  # the TrainConfig fields named as their flags
+    cfg = TrainConfig(**flags, env={"path_planner": args.planner}, hyper=hyper)
     res = train(cfg, args.out, quiet=args.quiet)
     s = res.summary
     conv = s["convergence_episode"]

@@ -9,6 +9,13 @@ from pathlib import Path
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 
 
+def write_scenario(folder: Path, text: str, name: str = "s.toml") -> Path:
+    """Write ``text`` as ``folder/name`` (UTF-8) and return the path."""
+    p = folder / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
 def scenario_text(name: str) -> str:
     """The text of ``tests/scenarios/<name>.toml``, exactly as written (some are ``str.format`` templates)."""
     return (SCENARIOS / f"{name}.toml").read_text(encoding="utf-8")

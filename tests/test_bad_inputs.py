@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from run_scenarios import scenario_text
+from run_scenarios import write_scenario as write
 
 from mission.scenario import MAX_GRID_CELLS, load_scenario
 from models.errors import ScenarioError, TerrainError
@@ -16,12 +17,6 @@ from scripts.mps import main
 ROOT = Path(__file__).resolve().parents[1]
 
 SCENARIO = scenario_text("bad_inputs")
-
-
-def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
-    p = tmp_path / name
-    p.write_text(text, encoding="utf-8")
-    return p
 
 
 def cli(argv: list[str], capsys) -> tuple[int, str]:

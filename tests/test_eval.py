@@ -36,24 +36,8 @@ def test_cheapest_path_trades_length_for_tau():
 
 def test_mps_eval_writes_eval_json(tmp_path):
     out = tmp_path / "ev"
-    rc = main(
-        [
-            "eval",
-            "--policy",
-            "greedy",
-            "--dem",
-            "procedural",
-            "--size",
-            "12",
-            "--episodes",
-            "4",
-            "--seed",
-            "3",
-            "--out",
-            str(out),
-            "--quiet",
-        ]
-    )
+    args = "eval --policy greedy --dem procedural --size 12 --episodes 4 --seed 3 --quiet --out"
+    rc = main([*args.split(), str(out)])
     assert rc == 0
     data = json.loads((out / "eval.json").read_text())
     assert data["policy"] == "greedy" and data["mode"] == "deterministic" and len(data["episodes"]) == 4

@@ -283,22 +283,25 @@ def out_of_range(kind: str, bounds: Any) -> st.SearchStrategy:
     return st.tuples(off, st.floats(0.0, ymax)).flatmap(lambda t: st.permutations(list(t)))
 
 
-def with_value(path: tuple, value: Any) -> dict[str, Any]:
-    data = copy.deepcopy(BASE)
+def changed(base: dict[str, Any], path: tuple, value: Any = None, *, delete: bool = False) -> dict[str, Any]:
+    """A deep copy of ``base`` with the key at ``path`` (keys, list indices) set to ``value`` or deleted."""
+    data = copy.deepcopy(base)
     node = data
     for part in path[:-1]:
         node = node[part]
-    node[path[-1]] = value
+    if delete:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
     return data
+
+
+def with_value(path: tuple, value: Any) -> dict[str, Any]:
+    return changed(BASE, path, value)
 
 
 def without(path: tuple) -> dict[str, Any]:
-    data = copy.deepcopy(BASE)
-    node = data
-    for part in path[:-1]:
-        node = node[part]
-    del node[path[-1]]
-    return data
+    return changed(BASE, path, delete=True)
 
 
 def scenario_toml(data: dict[str, Any]) -> bytes:
@@ -416,12 +419,7 @@ def sweep_toml(data: dict[str, Any]) -> bytes:
 
 
 def sweep_with(key: tuple, value: Any) -> dict[str, Any]:
-    data = copy.deepcopy(SWEEP)
-    node = data
-    for part in key[:-1]:
-        node = node[part]
-    node[key[-1]] = value
-    return data
+    return changed(SWEEP, key, value)
 
 
 def test_base_sweep_is_valid(tmp_path):

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from run_scenarios import scenario_text
 
 from mission.grid import (
     Grid,
@@ -22,35 +23,7 @@ from mission.scenario import parse_scenario
 from models.errors import PlanningError, ScenarioError
 from models.terrain import Terrain, flat
 
-SCEN = """\
-name = "g"
-seed = 4
-[terrain]
-source = "flat"
-cell_size = 2.0
-size = [10, 12]
-{terrain_extra}
-[obstacles]
-{obstacles}
-[comm]
-topology = "complete"
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = {start}
-[[agents]]
-name = "uav1"
-kind = "uav"
-start = [1.0, 1.0]
-[[tasks]]
-name = "t0"
-kind = "any"
-position = {task}
-[[tasks]]
-name = "t1"
-kind = "uav"
-position = [19.0, 19.0]
-"""
+SCEN = scenario_text("grid_template")
 
 
 def scenario(tmp_path=None, *, obstacles="", start="[1.0, 3.0]", task="[21.0, 15.0]", terrain_extra=""):

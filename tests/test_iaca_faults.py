@@ -58,10 +58,15 @@ def test_loss_is_seeded():
     assert a == b
 
 
+def uav_row(n_agents: int, n_tasks: int):
+    """UAVs 5 m apart on y = 0 and tasks of any kind 5 m apart on y = 3."""
+    agents = [BidAgent(i, f"a{i}", "uav", (5.0 * i, 0.0)) for i in range(n_agents)]
+    return agents, [BidTask(j, f"t{j}", "any", (5.0 * j, 3.0)) for j in range(n_tasks)]
+
+
 def test_unconverged_consensus_raises_instead_of_guessing():
     rng = np.random.default_rng(0)
-    agents = [BidAgent(i, f"a{i}", "uav", (5.0 * i, 0.0)) for i in range(8)]
-    tasks = [BidTask(j, f"t{j}", "any", (5.0 * j, 3.0)) for j in range(8)]
+    agents, tasks = uav_row(8, 8)
     graph = make_comm_graph("line", 8, rng=rng)
     with pytest.raises(PlanningError, match="did not agree"):
         run_iaca(agents, tasks, euclidean, graph, discount=0.97, rng=rng, loss=0.9, max_extra_rounds=0)
@@ -115,8 +120,7 @@ def test_dropout_before_the_first_iteration_equals_a_team_without_it():
 
 def test_dropout_that_splits_the_graph_is_refused():
     rng = np.random.default_rng(0)
-    agents = [BidAgent(i, f"a{i}", "uav", (5.0 * i, 0.0)) for i in range(4)]
-    tasks = [BidTask(j, f"t{j}", "any", (5.0 * j, 3.0)) for j in range(6)]
+    agents, tasks = uav_row(4, 6)
     star = make_comm_graph("star", 4, rng=rng)
     with pytest.raises(PlanningError, match="disconnect"):
         run_iaca(agents, tasks, euclidean, star, discount=0.97, rng=rng, dropouts={1: [0]})

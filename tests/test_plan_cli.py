@@ -10,18 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from run_scenarios import DEAD_CORRIDOR, HAIRPIN, scenario_text
+from run_scenarios import write_scenario as _write
 
 from scripts.mps import main
 
 REPO = Path(__file__).resolve().parents[1]
 
 GOOD = scenario_text("plan_cli")
-
-
-def _write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
-    p = tmp_path / name
-    p.write_text(text, encoding="utf-8")
-    return p
 
 
 def test_plan_writes_json_and_png(tmp_path: Path, capsys):

@@ -6,17 +6,12 @@ from pathlib import Path
 
 import pytest
 from run_scenarios import scenario_text
+from run_scenarios import write_scenario as write
 
 from mission.scenario import load_scenario, parse_scenario
 from models.errors import InputError, ScenarioError
 
 BASE = scenario_text("scenario_base")
-
-
-def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
-    p = tmp_path / name
-    p.write_text(text, encoding="utf-8")
-    return p
 
 
 def fail(tmp_path: Path, text: str) -> ScenarioError:

@@ -128,33 +128,38 @@ def _bad(tmp_path: Path, capsys, argv: list[str]) -> str:
     return lines[0]
 
 
+def _bad_sim(tmp_path: Path, capsys, scenario_path: Path, *extra: str) -> str:
+    """The one line of ``mps sim SCENARIO --out tmp/o EXTRA`` refusing its input."""
+    return _bad(tmp_path, capsys, ["sim", str(scenario_path), "--out", str(tmp_path / "o"), *extra])
+
+
 def test_missing_scenario(tmp_path, capsys):
-    line = _bad(tmp_path, capsys, ["sim", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")])
+    line = _bad_sim(tmp_path, capsys, tmp_path / "nope.toml")
     assert "nope.toml" in line and "not found" in line
 
 
 def test_missing_dem(tmp_path, capsys):
     sc = scenario(tmp_path, source="dems/none.tif")
-    line = _bad(tmp_path, capsys, ["sim", str(sc), "--out", str(tmp_path / "o")])
+    line = _bad_sim(tmp_path, capsys, sc)
     assert "tiny.toml" in line and "terrain.source" in line and "none.tif" in line
 
 
 def test_broken_dem(tmp_path, capsys):
     (tmp_path / "broken.npy").write_bytes(b"this is not a numpy file")
     sc = scenario(tmp_path, source="broken.npy")
-    line = _bad(tmp_path, capsys, ["sim", str(sc), "--out", str(tmp_path / "o")])
+    line = _bad_sim(tmp_path, capsys, sc)
     assert "tiny.toml" in line and "terrain.source" in line and "broken.npy" in line
 
 
 def test_waypoint_outside_tile(tmp_path, capsys):
     sc = scenario(tmp_path, waypoints="[[5.0, 3.0], [30.0, 3.0]]")
-    line = _bad(tmp_path, capsys, ["sim", str(sc), "--out", str(tmp_path / "o")])
+    line = _bad_sim(tmp_path, capsys, sc)
     assert "agents[0].waypoints[1]" in line and "30.0" in line and "outside the tile" in line
 
 
 def test_start_off_the_map(tmp_path, capsys):
     sc = scenario(tmp_path, start="[-2.0, 3.0]")
-    line = _bad(tmp_path, capsys, ["sim", str(sc), "--out", str(tmp_path / "o")])
+    line = _bad_sim(tmp_path, capsys, sc)
     assert "agents[0].start" in line and "-2.0" in line
 
 
@@ -163,19 +168,19 @@ def test_start_inside_terrain(tmp_path, capsys):
     h[:, 4:] = 8.0  # an 8 m cliff between columns 3 and 4
     np.save(tmp_path / "cliff.npy", h)
     sc = scenario(tmp_path, source="cliff.npy", start="[3.5, 3.0]", waypoints="[[2.0, 3.0]]")
-    line = _bad(tmp_path, capsys, ["sim", str(sc), "--out", str(tmp_path / "o")])
+    line = _bad_sim(tmp_path, capsys, sc)
     assert "agents[0].start" in line and "slope" in line and "tiny.toml" in line
 
 
 def test_unknown_robot_kind(tmp_path, capsys):
     sc = scenario(tmp_path, kind="tank")
-    line = _bad(tmp_path, capsys, ["sim", str(sc), "--out", str(tmp_path / "o")])
+    line = _bad_sim(tmp_path, capsys, sc)
     assert "agents[0].kind" in line and "tank" in line
 
 
 def test_bad_duration(tmp_path, capsys):
     sc = scenario(tmp_path)
-    line = _bad(tmp_path, capsys, ["sim", str(sc), "--out", str(tmp_path / "o"), "--duration", "-1"])
+    line = _bad_sim(tmp_path, capsys, sc, "--duration", "-1")
     assert "--duration" in line
 
 
@@ -186,43 +191,21 @@ def test_inspect_missing_file(tmp_path, capsys):
 
 def test_sigterm_finalises_run(tmp_path):
     """SIGTERM mid-run: exit 130, a complete MCAP and a summary marked interrupted."""
-    import os
     import signal
-    import subprocess
-    import sys
     import time
 
-    repo = Path(__file__).resolve().parents[1]
+    from sim.interrupt_probe import spawn_mps
+
     laps = ", ".join(["[10.0, 3.0], [10.0, 10.0], [2.0, 10.0], [2.0, 3.0]"] * 30)  # ~900 m
     sc = scenario(tmp_path, waypoints=f"[{laps}]")
     out = tmp_path / "out"
-    env = {**os.environ, "PYTHONPATH": str(repo)}
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "scripts.mps",
-            "sim",
-            str(sc),
-            "--out",
-            str(out),
-            "--quiet",
-            "--no-render",
-            "--duration",
-            "600",
-        ],
-        cwd=repo,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    proc = spawn_mps(["sim", str(sc), "--out", str(out), "--quiet", "--no-render", "--duration", "600"])
     deadline = time.monotonic() + 60
     while not (out / "run.mcap").exists() and time.monotonic() < deadline:
         time.sleep(0.1)
     time.sleep(1.0)  # let it step for a while
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
+    err = proc.communicate(timeout=60)[1].decode()
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     s = json.loads((out / "summary.json").read_text())
@@ -237,13 +220,13 @@ def test_sigterm_finalises_run(tmp_path):
 def test_start_in_blocked_cell(tmp_path, capsys):
     sc = scenario(tmp_path)
     sc.write_text(sc.read_text() + "\n[obstacles]\ncells = [[3, 3]]\n", encoding="utf-8")
-    line = _bad(tmp_path, capsys, ["sim", str(sc), "--out", str(tmp_path / "o")])
+    line = _bad_sim(tmp_path, capsys, sc)
     assert "agents[0].start" in line and "blocked" in line
 
 
 def test_unknown_follow_name(tmp_path, capsys):
     sc = scenario(tmp_path)
-    line = _bad(tmp_path, capsys, ["sim", str(sc), "--out", str(tmp_path / "o"), "--follow", "ghost"])
+    line = _bad_sim(tmp_path, capsys, sc, "--follow", "ghost")
     assert "--follow" in line and "ghost" in line
 
 

@@ -390,6 +390,12 @@ def write_validate(tmp_path: Path, body: str) -> Path:
     return p
 
 
+def run_validate_sweep(tmp_path: Path, body: str, workers: int):
+    """Run the validate sweep of ``body`` into ``tmp_path/out`` (quiet)."""
+    spec = load_sweep(write_validate(tmp_path, body))
+    return run_sweep(spec, tmp_path / "out", workers=workers, quiet=True)
+
+
 def test_validate_sweep_runs_one_episode_per_run(tmp_path, monkeypatch):
     import sim.validation
 
@@ -413,12 +419,8 @@ def test_validate_sweep_runs_one_episode_per_run(tmp_path, monkeypatch):
         }
 
     monkeypatch.setattr(sim.validation, "validate", fake_validate)
-    p = write_validate(
-        tmp_path,
-        '[set]\n"validate.size" = 12\n[axes]\n"validate.controller" = ["astar", "greedy"]\n'
-        '"validate.dem" = ["procedural"]\n',
-    )
-    out = run_sweep(load_sweep(p), tmp_path / "out", workers=0, quiet=True)
+    body = '[set]\n"validate.size" = 12\n[axes]\n"validate.controller" = ["astar", "greedy"]\n'
+    out = run_validate_sweep(tmp_path, body + '"validate.dem" = ["procedural"]\n', workers=0)
     assert (out.ran, out.failed) == (4, 0)
     assert sorted(calls) == sorted(
         [(["astar"], ["procedural"], s, 1, 12) for s in (0, 1)]
@@ -457,12 +459,9 @@ def test_bad_validate_sweep(tmp_path, body, needle):
 
 @pytest.mark.slow
 def test_validate_sweep_in_physics(tmp_path):
-    p = write_validate(
-        tmp_path,
-        '[set]\n"validate.size" = 8\n"validate.dem" = "procedural"\n'
-        '[axes]\n"validate.controller" = ["astar"]\n',
-    )
-    out = run_sweep(load_sweep(p), tmp_path / "out", workers=2, quiet=True)
+    body = '[set]\n"validate.size" = 8\n"validate.dem" = "procedural"\n'
+    body += '[axes]\n"validate.controller" = ["astar"]\n'
+    out = run_validate_sweep(tmp_path, body, workers=2)
     assert (out.ran, out.failed) == (2, 0)
     rows = read_results(tmp_path / "out")
     assert all(r["success_grid"] for r in rows) and all(r["outcome"] for r in rows)

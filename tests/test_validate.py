@@ -86,24 +86,8 @@ def test_physics_terrain_pads_with_the_tiles_own_neighbours(monkeypatch):
 
 def test_astar_on_a_procedural_tile_writes_json_and_table(tmp_path):
     out = tmp_path / "v"
-    rc = main(
-        [
-            "validate",
-            "--controller",
-            "astar",
-            "--dem",
-            "procedural",
-            "--episodes",
-            "1",
-            "--size",
-            "10",
-            "--seed",
-            "1",
-            "--out",
-            str(out),
-            "--quiet",
-        ]
-    )
+    args = "validate --controller astar --dem procedural --episodes 1 --size 10 --seed 1 --quiet --out"
+    rc = main([*args.split(), str(out)])
     assert rc == 0
     doc = json.loads((out / "validation.json").read_text())
     (ep,) = doc["episodes"]
