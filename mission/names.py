@@ -119,25 +119,21 @@ def sensing_controllers() -> tuple[str, ...]:
     return CONTROLLERS.names(lambda c: c.scenario and c.sensing)
 
 
-#: The UGV leg estimators of the auction: name -> one-line summary.
-UGV_ESTIMATORS: Registry[str] = Registry(
-    "UGV estimator",
-    {
-        "rrtstar": "OMPL RRT* path length under the time budget (the thesis)",
-        "prm": "OMPL PRM path length under the time budget",
-        "dijkstra": "exact 8-connected grid length (one Dijkstra field per origin)",
-    },
-    error=PlanningError,
-)
+#: What each estimator name means (one line each).
+_ESTIMATOR_SUMMARIES = {
+    "rrtstar": "OMPL RRT* path length under the time budget (the thesis's approximate path)",
+    "prm": "OMPL PRM path length under the time budget",
+    "dijkstra": "exact 8-connected grid length (one Dijkstra field per origin)",
+    "astar": "exact 8-connected grid A*, centre to centre",
+}
 
+
+def _estimators(kind: str, names: tuple[str, ...]) -> Registry[str]:
+    return Registry(kind, {n: _ESTIMATOR_SUMMARIES[n] for n in names}, error=PlanningError)
+
+
+#: The UGV leg estimators of the auction: name -> one-line summary.
+UGV_ESTIMATORS: Registry[str] = _estimators("UGV estimator", ("rrtstar", "prm", "dijkstra"))
 
 #: The path estimators of one start-goal query: name -> one-line summary.
-PATH_ESTIMATORS: Registry[str] = Registry(
-    "estimator",
-    {
-        "rrtstar": "OMPL RRT* (the thesis's approximate path)",
-        "prm": "OMPL PRM",
-        "astar": "exact 8-connected grid A*, centre to centre",
-    },
-    error=PlanningError,
-)
+PATH_ESTIMATORS: Registry[str] = _estimators("estimator", ("rrtstar", "prm", "astar"))

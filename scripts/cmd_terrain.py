@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from models.errors import InputError
+from models.sources import DEM_SUFFIXES
 from models.terrain import Terrain
 
 MAPS = (  # (TauMaps field, file stem, colour-bar label, colormap)
@@ -34,11 +35,8 @@ HELP = "report a DEM tile (size, elevation, slope) and write its maps"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add the arguments of ``mps terrain``."""
-    p.add_argument(
-        "dem",
-        metavar="DEM",
-        help="a .tif/.tiff, .bil/.hdr, .npy or .npz file, or 'builtin' (the shipped 1 m LiDAR DEM)",
-    )
+    dem_files = "/".join(DEM_SUFFIXES)
+    p.add_argument("dem", metavar="DEM", help=f"a {dem_files} file, or 'builtin' (the shipped 1 m LiDAR DEM)")
     p.add_argument("--out", metavar="DIR", help="write report.json, height.png and the maps here")
     p.add_argument(
         "--cell-size",

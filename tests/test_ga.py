@@ -122,35 +122,24 @@ def test_multi_step_walk_reaches_goals_on_a_tiny_tile():
     assert reached == 2
 
 
+def _walk_1m(height, start_xy, goal_xy, blocked, *, seed: int, **kw):
+    """:func:`walk` on 1 m cells with the exact A* estimator and ``default_rng(seed)``."""
+    rng = np.random.default_rng(seed)
+    return walk(height, 1.0, start_xy, goal_xy, planner=astar_planner(1.0), rng=rng, blocked=blocked, **kw)
+
+
 def test_walk_refuses_blocked_start():
     blocked = np.zeros((10, 10), bool)
     blocked[1, 1] = True
     with pytest.raises(InputError, match="start_xy"):
-        walk(
-            np.zeros((10, 10)),
-            1.0,
-            (1.5, 1.5),
-            (8.5, 8.5),
-            planner=astar_planner(1.0),
-            rng=np.random.default_rng(0),
-            blocked=blocked,
-        )
+        _walk_1m(np.zeros((10, 10)), (1.5, 1.5), (8.5, 8.5), blocked, seed=0)
 
 
 def test_walk_goes_around_a_wall_and_never_enters_blocked_cells():
     h = np.zeros((20, 20))
     blocked = np.zeros((20, 20), bool)
     blocked[10, 0:16] = True  # a wall with a gap at the east end
-    res = walk(
-        h,
-        1.0,
-        (3.5, 3.5),
-        (3.5, 16.5),
-        planner=astar_planner(1.0),
-        rng=np.random.default_rng(4),
-        blocked=blocked,
-        config=WalkConfig(max_steps=300),
-    )
+    res = _walk_1m(h, (3.5, 3.5), (3.5, 16.5), blocked, seed=4, config=WalkConfig(max_steps=300))
     assert res.reached
     cells = np.floor(np.array(res.trajectory)).astype(int)
     assert not blocked[cells[:, 1], cells[:, 0]].any()

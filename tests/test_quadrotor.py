@@ -77,6 +77,15 @@ def _fly(world, f, seconds, every=None):
             every()
 
 
+def _fly_until_done(world, f, seconds):
+    """Step at most ``seconds`` of control ticks, stopping once the follower is done."""
+    for _ in range(int(seconds / world.rates.control_dt)):
+        f.update()
+        world.step_control()
+        if f.done:
+            break
+
+
 def test_takes_off_and_holds_5m_hover_within_10cm():
     w = _world()
     f = UavFollower(w, "uav1", altitude=5.0)
@@ -104,11 +113,7 @@ def test_flies_to_a_waypoint_20m_away_within_30cm():
     f.set_route([[5.0, 10.0]])
     _fly(w, f, 6.0)
     f.set_route([[25.0, 10.0]])
-    for _ in range(int(15.0 / w.rates.control_dt)):
-        f.update()
-        w.step_control()
-        if f.done:
-            break
+    _fly_until_done(w, f, 15.0)
     assert f.done
     target = np.array([25.0, 10.0, 5.0])
     errs = []
@@ -144,10 +149,6 @@ def test_new_route_in_flight_keeps_flying_and_arrives():
     f.update()
     w.step_control()
     assert f.phase == "route" and np.linalg.norm(w.twist("uav1").linear[:2]) > 0.8 * speed_before
-    for _ in range(int(20.0 / w.rates.control_dt)):
-        f.update()
-        w.step_control()
-        if f.done:
-            break
+    _fly_until_done(w, f, 20.0)
     assert f.done
     assert np.linalg.norm(w.pose("uav1").position - [20.0, 30.0, 4.0]) < 0.3

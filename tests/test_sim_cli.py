@@ -151,16 +151,18 @@ def test_broken_dem(tmp_path, capsys):
     assert "tiny.toml" in line and "terrain.source" in line and "broken.npy" in line
 
 
-def test_waypoint_outside_tile(tmp_path, capsys):
-    sc = scenario(tmp_path, waypoints="[[5.0, 3.0], [30.0, 3.0]]")
-    line = _bad_sim(tmp_path, capsys, sc)
-    assert "agents[0].waypoints[1]" in line and "30.0" in line and "outside the tile" in line
-
-
-def test_start_off_the_map(tmp_path, capsys):
-    sc = scenario(tmp_path, start="[-2.0, 3.0]")
-    line = _bad_sim(tmp_path, capsys, sc)
-    assert "agents[0].start" in line and "-2.0" in line
+@pytest.mark.parametrize(
+    ("fields", "needles"),
+    [
+        ({"waypoints": "[[5.0, 3.0], [30.0, 3.0]]"}, ("agents[0].waypoints[1]", "30.0", "outside the tile")),
+        ({"start": "[-2.0, 3.0]"}, ("agents[0].start", "-2.0")),
+        ({"kind": "tank"}, ("agents[0].kind", "tank")),
+    ],
+    ids=["waypoint_outside_tile", "start_off_the_map", "unknown_robot_kind"],
+)
+def test_bad_agent_field_names_it(tmp_path, capsys, fields, needles):
+    line = _bad_sim(tmp_path, capsys, scenario(tmp_path, **fields))
+    assert all(n in line for n in needles), line
 
 
 def test_start_inside_terrain(tmp_path, capsys):
@@ -170,12 +172,6 @@ def test_start_inside_terrain(tmp_path, capsys):
     sc = scenario(tmp_path, source="cliff.npy", start="[3.5, 3.0]", waypoints="[[2.0, 3.0]]")
     line = _bad_sim(tmp_path, capsys, sc)
     assert "agents[0].start" in line and "slope" in line and "tiny.toml" in line
-
-
-def test_unknown_robot_kind(tmp_path, capsys):
-    sc = scenario(tmp_path, kind="tank")
-    line = _bad_sim(tmp_path, capsys, sc)
-    assert "agents[0].kind" in line and "tank" in line
 
 
 def test_bad_duration(tmp_path, capsys):
