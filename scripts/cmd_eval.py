@@ -1,5 +1,8 @@
 """``mps eval --policy NAME [--weights FILE] [--stochastic] --dem SOURCE --size N --episodes E --out DIR``.
 
+Evaluate a policy on seeded terrain-navigation episodes against the 4-connected optimum; writes eval.json
+(episodes and aggregates) into --out.
+
 Runs seeded episodes of a policy (q, dqn, a2c, astar, greedy, random) and writes eval.json
 (:mod:`policies.evaluate`); prints the aggregate.
 """
@@ -9,15 +12,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from scripts.cli_args import add_planner, dem_names
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``eval`` subcommand."""
-    p = subparsers.add_parser(
-        "eval",
-        help="evaluate a local planner on seeded episodes and write eval.json",
-        description="Evaluate a policy on seeded terrain-navigation episodes against the 4-connected "
-        "optimum; writes eval.json (episodes and aggregates) into --out.",
-    )
+HELP = "evaluate a local planner on seeded episodes and write eval.json"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``mps eval``."""
     p.add_argument(
         "--policy",
         required=True,
@@ -30,20 +31,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--dem",
         default="eval",
         metavar="SOURCE",
-        help="eval (held-out tile, default), train, builtin, procedural, flat or a DEM path",
+        help=f"{dem_names('eval')} or a DEM path (default eval, the held-out tile)",
     )
     p.add_argument("--size", type=int, default=20, metavar="N", help="map side in cells (default 20)")
     p.add_argument("--episodes", type=int, default=100, metavar="E", help="episodes (default 100)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the episode draws (default 0)")
-    p.add_argument(
-        "--planner",
-        default="rrtstar",
-        choices=["rrtstar", "astar", "prm"],
-        help="approximate-path planner (default rrtstar)",
-    )
+    add_planner(p, "approximate-path planner (default rrtstar)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (checked before any episode)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

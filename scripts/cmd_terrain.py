@@ -1,5 +1,8 @@
 """``mps terrain DEM [--out DIR] [--cell-size M] [--json] [--quiet]``: a DEM tile's report and maps.
 
+Report a DEM tile (size, elevation range, slope statistics); with --out, write report.json, a hillshade and
+the slope/roughness/tau maps (.npy + .png, row 0 = south). DEM may be 'builtin'.
+
 Prints the tile report of :func:`models.dem.tile_report` (size, elevation range, slope statistics).
 With ``--out`` it writes ``report.json`` and ``height.png`` (hillshade), and, from the perception
 floor (``mission.traversability.tau_maps``), ``slope.npy``, ``roughness.npy``, ``tau.npy`` with a
@@ -17,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from models.errors import InputError
+from models.sources import DEM_SUFFIXES
 from models.terrain import Terrain
 
 MAPS = (  # (TauMaps field, file stem, colour-bar label, colormap)
@@ -26,20 +30,13 @@ MAPS = (  # (TauMaps field, file stem, colour-bar label, colormap)
 )
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``terrain`` subcommand."""
-    p = subparsers.add_parser(
-        "terrain",
-        help="report a DEM tile (size, elevation, slope) and write its maps",
-        description="Report a DEM tile (size, elevation range, slope statistics); with --out, "
-        "write report.json, a hillshade and the slope/roughness/tau maps (.npy + .png, row 0 = "
-        "south). DEM may be 'builtin'.",
-    )
-    p.add_argument(
-        "dem",
-        metavar="DEM",
-        help="a .tif/.tiff, .bil/.hdr, .npy or .npz file, or 'builtin' (the shipped 1 m LiDAR DEM)",
-    )
+HELP = "report a DEM tile (size, elevation, slope) and write its maps"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``mps terrain``."""
+    dem_files = "/".join(DEM_SUFFIXES)
+    p.add_argument("dem", metavar="DEM", help=f"a {dem_files} file, or 'builtin' (the shipped 1 m LiDAR DEM)")
     p.add_argument("--out", metavar="DIR", help="write report.json, height.png and the maps here")
     p.add_argument(
         "--cell-size",
@@ -65,7 +62,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    p.set_defaults(func=run)
 
 
 def load(dem: str, cell_size: float | None, **holes: float | int | None) -> Terrain:

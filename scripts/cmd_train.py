@@ -1,5 +1,8 @@
 """``mps train {q,dqn,a2c} --size N --out DIR [--steps K] [--seed S] [--q-mode M] [--quiet]``: train.
 
+Train tabular Q, DQN or A2C on the terrain-navigation MDP of thesis 3.4 (train tiles + procedural terrain)
+and write the model, logs and curves.png into --out.
+
 Writes the model, its sidecar JSON, monitor.csv, progress.csv, evaluations.npz, checkpoints/, curves.png
 and train.json into DIR (:mod:`policies.train`); prints a one-line summary.
 """
@@ -9,16 +12,15 @@ from __future__ import annotations
 import argparse
 import json
 
+from mission.names import learned_controllers
+from scripts.cli_args import add_planner
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``train`` subcommand."""
-    p = subparsers.add_parser(
-        "train",
-        help="train a learned local planner (tabular Q, DQN or A2C) on terrain grids",
-        description="Train tabular Q, DQN or A2C on the terrain-navigation MDP of thesis 3.4 (train "
-        "tiles + procedural terrain) and write the model, logs and curves.png into --out.",
-    )
-    p.add_argument("algo", choices=["q", "dqn", "a2c"], help="learner")
+HELP = "train a learned local planner (tabular Q, DQN or A2C) on terrain grids"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``mps train``."""
+    p.add_argument("algo", choices=learned_controllers(), help="learner")
     p.add_argument("--size", type=int, default=20, metavar="N", help="map side in cells (default 20)")
     p.add_argument(
         "--out", required=True, metavar="DIR", help="output folder (made once the settings are accepted)"
@@ -28,8 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--variant",
         default="thesis",
-        choices=["thesis", "patch", "scalar"],
-        help="observation variant (scalar: the angle-as-one-number ablation)",
+        metavar="NAME",
+        help="observation variant: thesis (default), patch, scalar (the angle-as-one-number ablation)",
     )
     p.add_argument(
         "--source",
@@ -37,12 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="SRC",
         help="training terrain: train (default), procedural, builtin, flat or a DEM path",
     )
-    p.add_argument(
-        "--planner",
-        default="rrtstar",
-        choices=["rrtstar", "astar", "prm"],
-        help="approximate-path planner (default rrtstar, as the thesis)",
-    )
+    add_planner(p, "approximate-path planner (default rrtstar, as the thesis)")
     p.add_argument("--n-envs", type=int, default=16, metavar="E", help="parallel envs (default 16)")
     p.add_argument(
         "--vec",
@@ -72,7 +69,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--hyper", default="{}", metavar="JSON", help="hyper-parameter overrides as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -88,22 +84,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"not JSON: {exc}", field="--hyper") from None
     if not isinstance(hyper, dict):
         raise InputError(f"expected a JSON object, got {args.hyper!r}", field="--hyper")
-    cfg = TrainConfig(
-        algo=args.algo,
-        size=args.size,
-        steps=args.steps,
-        seed=args.seed,
-        variant=args.variant,
-        source=args.source,
-        n_envs=args.n_envs,
-        vec=args.vec,
-        eval_freq=args.eval_freq,
-        eval_episodes=args.eval_episodes,
-        checkpoint_freq=args.checkpoint_freq,
-        env={"path_planner": args.planner},
-        hyper=hyper,
-        q_mode=args.q_mode,
-    )
+    same = "algo size steps seed variant source n_envs vec eval_freq eval_episodes checkpoint_freq q_mode"
+    flags = {k: getattr(args, k) for k in same.split()}  # the TrainConfig fields named as their flags
+    cfg = TrainConfig(**flags, env={"path_planner": args.planner}, hyper=hyper)
     res = train(cfg, args.out, quiet=args.quiet)
     s = res.summary
     conv = s["convergence_episode"]

@@ -1,5 +1,9 @@
 """``mps validate --controller NAME [--controller ...] --dem SOURCE [--dem ...] --episodes N --out DIR``.
 
+Hardware-realistic policy validation: each controller drives the physics UGV (LiDAR sensing, tip-over and
+stuck detection, wheel energy) and the grid abstraction over the same seeded episodes of real DEM tiles;
+writes validation.json, validation.md and plots into --out.
+
 Runs each controller on the physics UGV and on the grid over the same seeded start/goal pairs of each
 terrain source and writes validation.json, validation.md and plots (sim.validation, docs/validation.md).
 """
@@ -11,29 +15,27 @@ import shlex
 import sys
 from pathlib import Path
 
+from mission.names import CONTROLLERS
+from scripts.cli_args import add_planner, dem_names
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``validate`` subcommand."""
-    p = subparsers.add_parser(
-        "validate",
-        help="run controllers on the physics UGV and on the grid over the same episodes; compare",
-        description="Hardware-realistic policy validation: each controller drives the physics UGV (LiDAR "
-        "sensing, tip-over and stuck detection, wheel energy) and the grid abstraction over the same "
-        "seeded episodes of real DEM tiles; writes validation.json, validation.md and plots into --out.",
-    )
+HELP = "run controllers on the physics UGV and on the grid over the same episodes; compare"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``mps validate``."""
     p.add_argument(
         "--controller",
         action="append",
         required=True,
         metavar="NAME",
-        help="astar, a2c, dqn, q, ga (also greedy, random); repeat for several",
+        help=f"one of {', '.join(CONTROLLERS)}; repeat for several",
     )
     p.add_argument(
         "--dem",
         action="append",
         required=True,
         metavar="SOURCE",
-        help="a DEM file, or builtin, procedural, flat, eval, train; repeat for several",
+        help=f"a DEM file, or {dem_names()}; repeat for several",
     )
     p.add_argument("--episodes", type=int, default=10, metavar="N", help="episodes per tile (default 10)")
     p.add_argument("--size", type=int, default=30, metavar="N", help="crop side in 1 m cells (default 30)")
@@ -53,12 +55,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="share of cells under virtual (known, non-physical) obstacles (default 0)",
     )
     p.add_argument("--speed", type=float, default=1.0, metavar="M/S", help="UGV cruise speed (default 1)")
-    p.add_argument(
-        "--planner",
-        default="rrtstar",
-        choices=["rrtstar", "astar", "prm"],
-        help="approximate-path planner of the policies (default rrtstar, as in training)",
-    )
+    add_planner(p, "approximate-path planner of the policies (default rrtstar, as in training)")
     p.add_argument(
         "--robot-limits",
         type=Path,
@@ -68,7 +65,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (checked before any drive)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
 
 
 def _weights(items: list[str]) -> tuple[tuple[str, str], ...]:

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from run_scenarios import scenario_text
+from run_scenarios import write_scenario as write
 
 from mission.scenario import MAX_GRID_CELLS, load_scenario
 from models.errors import ScenarioError, TerrainError
@@ -14,27 +16,7 @@ from scripts.mps import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SCENARIO = """\
-name = "bad-inputs"
-seed = 1
-[terrain]
-source = "flat"
-size = [10, 12]
-[obstacles]
-cells = [[8, 8]]
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = [2.5, 2.5]
-[[tasks]]
-position = [6.5, 6.5]
-"""
-
-
-def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
-    p = tmp_path / name
-    p.write_text(text, encoding="utf-8")
-    return p
+SCENARIO = scenario_text("bad_inputs")
 
 
 def cli(argv: list[str], capsys) -> tuple[int, str]:

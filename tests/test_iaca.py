@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from run_scenarios import scenario_text
 
 from mission.bids import (
     BidAgent,
@@ -16,9 +17,10 @@ from mission.bids import (
     euclidean,
     team_from_scenario,
 )
-from mission.comm import TOPOLOGIES, make_comm_graph
+from mission.comm import make_comm_graph
 from mission.greedy import run_greedy
 from mission.iaca import run_iaca
+from mission.instances import random_team, random_topology_graph
 from mission.scenario import parse_scenario
 from models.errors import InputError, PlanningError
 
@@ -28,30 +30,9 @@ N_INSTANCES = 300
 def random_instance(seed: int, max_agents: int = 6, max_tasks: int = 14, same_speed: bool = True):
     rng = np.random.default_rng(seed)
     m, t = int(rng.integers(1, max_agents + 1)), int(rng.integers(0, max_tasks + 1))
-    agents = [
-        BidAgent(
-            i,
-            f"a{i}",
-            str(rng.choice(["uav", "ugv"])),
-            tuple(rng.uniform(0, 60, 2)),
-            1.0 if same_speed else float(rng.uniform(0.5, 3.0)),
-            int(rng.integers(1, 5)),
-        )
-        for i in range(m)
-    ]
-    tasks = [
-        BidTask(
-            j,
-            f"t{j}",
-            str(rng.choice(["uav", "ugv", "any"])),
-            tuple(rng.uniform(0, 60, 2)),
-            float(rng.uniform(20, 200)),
-        )
-        for j in range(t)
-    ]
-    topology = str(rng.choice(sorted(set(TOPOLOGIES) - {"explicit"})))
-    graph = make_comm_graph(topology, m, rng=rng)
-    return agents, tasks, graph, rng
+    speed = 1.0 if same_speed else (lambda g: g.uniform(0.5, 3.0))
+    agents, tasks = random_team(rng, m, t, speed=speed)
+    return agents, tasks, random_topology_graph(rng, m), rng
 
 
 def check_invariants(agents, tasks, res, *, dropped=()):
@@ -216,28 +197,7 @@ def test_max_iterations_stops_early():
 
 
 def test_team_from_scenario():
-    text = """
-name = "t"
-seed = 1
-[terrain]
-source = "flat"
-size = [20, 20]
-[[agents]]
-name = "g"
-kind = "ugv"
-start = [1.5, 1.5]
-speed = 2.0
-bundle_limit = 2
-[[agents]]
-name = "u"
-kind = "uav"
-start = [3.5, 1.5]
-[[tasks]]
-name = "x"
-kind = "any"
-position = [10.5, 10.5]
-profit = 50.0
-"""
+    text = scenario_text("iaca_team")
     agents, tasks = team_from_scenario(parse_scenario(text))
     assert [(a.id, a.name, a.kind, a.speed, a.bundle_limit) for a in agents] == [
         (0, "g", "ugv", 2.0, 2),

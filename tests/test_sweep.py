@@ -14,6 +14,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from run_scenarios import scenario_text
 
 from mission.scenario import load_scenario, parse_scenario
 from models.errors import InputError, ScenarioError
@@ -30,37 +31,7 @@ from sim.sweep.overrides import read_base
 
 ROOT = Path(__file__).resolve().parents[1]
 
-TINY = """
-name = "tiny"
-seed = 0
-[terrain]
-source = "flat"
-size = [12, 12]
-[comm]
-topology = "ring"
-[allocation]
-ugv_estimator = "dijkstra"
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = [1.5, 1.5]
-[[agents]]
-name = "ugv2"
-kind = "ugv"
-start = [10.5, 1.5]
-[[agents]]
-name = "uav1"
-kind = "uav"
-start = [5.5, 10.5]
-speed = 3.0
-[[tasks]]
-position = [3.5, 8.5]
-[[tasks]]
-position = [8.5, 8.5]
-kind = "ugv"
-[[tasks]]
-position = [6.5, 4.5]
-"""
+TINY = scenario_text("sweep_tiny")
 
 
 def write_sweep(tmp_path: Path, body: str, name: str = "sweep.toml") -> Path:
@@ -419,6 +390,12 @@ def write_validate(tmp_path: Path, body: str) -> Path:
     return p
 
 
+def run_validate_sweep(tmp_path: Path, body: str, workers: int):
+    """Run the validate sweep of ``body`` into ``tmp_path/out`` (quiet)."""
+    spec = load_sweep(write_validate(tmp_path, body))
+    return run_sweep(spec, tmp_path / "out", workers=workers, quiet=True)
+
+
 def test_validate_sweep_runs_one_episode_per_run(tmp_path, monkeypatch):
     import sim.validation
 
@@ -442,12 +419,8 @@ def test_validate_sweep_runs_one_episode_per_run(tmp_path, monkeypatch):
         }
 
     monkeypatch.setattr(sim.validation, "validate", fake_validate)
-    p = write_validate(
-        tmp_path,
-        '[set]\n"validate.size" = 12\n[axes]\n"validate.controller" = ["astar", "greedy"]\n'
-        '"validate.dem" = ["procedural"]\n',
-    )
-    out = run_sweep(load_sweep(p), tmp_path / "out", workers=0, quiet=True)
+    body = '[set]\n"validate.size" = 12\n[axes]\n"validate.controller" = ["astar", "greedy"]\n'
+    out = run_validate_sweep(tmp_path, body + '"validate.dem" = ["procedural"]\n', workers=0)
     assert (out.ran, out.failed) == (4, 0)
     assert sorted(calls) == sorted(
         [(["astar"], ["procedural"], s, 1, 12) for s in (0, 1)]
@@ -486,12 +459,9 @@ def test_bad_validate_sweep(tmp_path, body, needle):
 
 @pytest.mark.slow
 def test_validate_sweep_in_physics(tmp_path):
-    p = write_validate(
-        tmp_path,
-        '[set]\n"validate.size" = 8\n"validate.dem" = "procedural"\n'
-        '[axes]\n"validate.controller" = ["astar"]\n',
-    )
-    out = run_sweep(load_sweep(p), tmp_path / "out", workers=2, quiet=True)
+    body = '[set]\n"validate.size" = 8\n"validate.dem" = "procedural"\n'
+    body += '[axes]\n"validate.controller" = ["astar"]\n'
+    out = run_validate_sweep(tmp_path, body, workers=2)
     assert (out.ran, out.failed) == (2, 0)
     rows = read_results(tmp_path / "out")
     assert all(r["success_grid"] for r in rows) and all(r["outcome"] for r in rows)
