@@ -106,7 +106,7 @@ def load_tile(source: str) -> Tile:
 
         terrain = load_builtin()
         if abs(terrain.cell_size - CELL_SIZE_M) > 1e-9:
-            from models.dem import resample
+            from models.dem_resample import resample
 
             terrain = resample(terrain, CELL_SIZE_M)
     else:

@@ -1,6 +1,6 @@
 """``mps terrain DEM [--out DIR] [--cell-size M] [--json] [--quiet]``: a DEM tile's report and maps.
 
-Prints the tile report of :func:`models.dem.tile_report` (size, elevation range, slope statistics).
+Prints the tile report of :func:`models.tile_report.tile_report` (size, elevation range, slope statistics).
 With ``--out`` it writes ``report.json`` and ``height.png`` (hillshade), and, from the perception
 floor (``mission.traversability.tau_maps``), ``slope.npy``, ``roughness.npy``, ``tau.npy`` with a
 PNG of each and their statistics. Arrays are in grid order: row 0 is the south edge (SCENARIO.md);
@@ -71,7 +71,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def load(dem: str, cell_size: float | None, **holes: float | int | None) -> Terrain:
     """Load ``dem`` ('builtin' or a path) at ``cell_size`` metres (None: native).
 
-    ``holes``: ``max_hole_fraction`` / ``max_hole_cells`` of :func:`models.dem.fill_holes` (None:
+    ``holes``: ``max_hole_fraction`` / ``max_hole_cells`` of :func:`models.dem_holes.fill_holes` (None:
     the defaults).
     """
     from models import dem as dem_mod
@@ -234,7 +234,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.out is not None:
         check_out_dir(args.out)  # before the DEM is read
-    from models.dem import tile_report
+    from models.tile_report import tile_report
 
     def say(msg: str) -> None:
         if not args.quiet:

@@ -41,7 +41,7 @@ def pick_crop(terrain, size_cells: int, which: str = "gentlest"):
     ``gentlest``: the lowest p90 slope (the most drivable window); ``median``: the window whose p90 slope is
     the median of all windows (a typical one, often beyond what the UGV climbs).
     """
-    from models.dem import slope_deg
+    from models.slope import gradient_slope_deg as slope_deg
 
     rows, cols = terrain.shape
     n = min(size_cells, rows, cols)
@@ -69,8 +69,9 @@ def _slug(path: Path, root: Path) -> str:
 
 def run_tile(path: Path, root: Path, args) -> list[dict]:
     """Load, crop, drive and compare one tile; one table row per crop kind."""
-    from models.dem import load_dem, slope_deg
+    from models.dem import load_dem
     from models.errors import MpsError
+    from models.slope import gradient_slope_deg as slope_deg
     from sim.recorder import Recorder
     from sim.sensing import drive_and_sense
 

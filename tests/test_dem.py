@@ -12,10 +12,13 @@ import numpy as np
 import pytest
 import rasterio
 
-from models import builtin, dem
-from models.dem import load_dem, metres_per_degree, resample, terrain_from_source, tile_report
+from models import builtin, dem_read
+from models.dem import load_dem, terrain_from_source
+from models.dem_read import metres_per_degree
+from models.dem_resample import resample
 from models.errors import TerrainError
-from models.terrain import Terrain
+from models.terrain import Terrain, procedural
+from models.tile_report import tile_report
 
 
 def from_origin(x0: float, y_top: float, dx: float, dy: float) -> rasterio.Affine:
@@ -142,8 +145,8 @@ def test_demsd_holes_trimmed_and_filled(dem_dir: Path):
     ],
 )
 def test_tifffile_fallback_matches_rasterio(dem_dir: Path, rel: str):
-    a = dem._read_rasterio(dem_dir / rel)
-    b = dem._read_tifffile(dem_dir / rel)
+    a = dem_read._read_rasterio(dem_dir / rel)
+    b = dem_read._read_tifffile(dem_dir / rel)
     np.testing.assert_array_equal(a.height, b.height)
     assert (a.dx, a.dy) == pytest.approx((b.dx, b.dy), rel=1e-9)
     assert a.meta["crs"] == b.meta["crs"]
@@ -151,8 +154,8 @@ def test_tifffile_fallback_matches_rasterio(dem_dir: Path, rel: str):
 
 def test_envi_header_parser_matches_rasterio(dem_dir: Path):
     bil = dem_dir / "lsdtopotools_ExampleTopoDatasets" / "gabilan.bil"
-    a = dem._read_rasterio(bil)
-    b = dem._read_envi_plain(bil, bil.with_suffix(".hdr"))
+    a = dem_read._read_rasterio(bil)
+    b = dem_read._read_envi_plain(bil, bil.with_suffix(".hdr"))
     np.testing.assert_array_equal(a.height, b.height)
     assert (a.dx, a.dy) == (b.dx, b.dy) == (1.0, 1.0)
 
@@ -354,7 +357,7 @@ def test_resample_plane_geometry():
 
 
 def test_resample_bilinear_matches_height_at(rng):
-    t = dem.procedural(12, 9, 1.0, rng=rng)
+    t = procedural(12, 9, 1.0, rng=rng)
     r = resample(t, 0.7, antialias=False)
     rows, cols = r.shape
     x = (np.arange(cols) + 0.5) * 0.7

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from models.dem import load_dem, tile_report
+from models.dem import load_dem
+from models.tile_report import tile_report
 from scripts.mps import main
 
 
