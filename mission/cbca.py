@@ -1,5 +1,8 @@
 """Consensus-based collision avoidance (CBCA, thesis 2.3.3 and Fig. 2.15) for UGVs on the grid.
 
+This module is the per-tick state; whole runs are :mod:`mission.cbca_run`, the conflict kinds
+:mod:`mission.conflicts` and seeded test instances :mod:`mission.cbca_instances`.
+
 UGVs execute timed grid paths tick by tick (one tick = one move of one cell, or a wait). Each tick:
 
 1. **Danger region.** Agents whose current cells are within ``danger_radius`` cells of each other
@@ -30,12 +33,12 @@ UGVs execute timed grid paths tick by tick (one tick = one move of one cell, or 
 7. **Aging.** An agent held ``PATIENCE`` ticks in a row is promoted above every frozen key, which
    unjams corridors where a low-priority agent is boxed in by higher-priority ones.
 
-Runs are bounded: :func:`run_cbca` stops with status ``"deadlock"`` when for ``stall_ticks`` ticks
-in which agents met no agent got further along its own route than it had ever been, or
-``"max_ticks"``; both return the paths executed so far with ``success=False``. Progress is measured
-along each agent's own plan (ticks left), never as the straight-line distance to its goal, which
-grows wherever a route winds away from it; and a tick in which no unfinished agent has another in
-its danger region never counts towards the limit: such an agent is never held or rerouted, so a
+Runs are bounded: :func:`mission.cbca_run.run_cbca` stops with status ``"deadlock"`` when for
+``stall_ticks`` ticks in which agents met no agent got further along its own route than it had ever
+been, or ``"max_ticks"``; both return the paths executed so far with ``success=False``. Progress is
+measured along each agent's own plan (ticks left), never as the straight-line distance to its goal,
+which grows wherever a route winds away from it; and a tick in which no unfinished agent has another
+in its danger region never counts towards the limit: such an agent is never held or rerouted, so a
 lone agent always finishes its route. The per-tick API (:class:`CbcaState` and
 :meth:`CbcaState.step`) is what the live runner calls with the cells of the agents' actual
 positions; it has no stall limit of its own. Never imports mujoco.
@@ -48,11 +51,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mission.conflicts import Cell, TimedCell, chebyshev, move_conflict
 from models.errors import PlanningError
 
-Cell = tuple[int, int]
-TimedCell = tuple[int, int, int]
-CONFLICT_KINDS = ("vertex", "swap", "cross")
 MIN_RADIUS = 2  # cells: the furthest two agents can be apart and still collide on the next tick
 PATIENCE = 6  # ticks: an agent held this long in a row is promoted above its cluster (aging)
 
@@ -77,121 +78,6 @@ class CbcaEvent:
     agents: tuple[int, ...]
     cell: Cell | None = None
     detail: str = ""
-
-
-@dataclass(frozen=True)
-class CbcaResult:
-    """Executed, conflict-free timed paths and what it took to get them.
-
-    Attributes:
-        timed_paths: per agent, ``(row, col, tick)`` from tick 0 to its last move; waits repeat a
-            cell
-            and the agent stays on its last cell afterwards.
-        conflicts: distinct predicted conflicts found in shared windows (pair, kind, tick, cell).
-        replans: windowed-A* repairs spliced into a path.
-        holds: safety-net waits (no windowed repair existed for an imminent conflict).
-        promotions: agents raised to the top priority after ``PATIENCE`` held ticks (aging).
-        ticks: ticks executed.
-        success: every agent visited its tasks in order and reached its last cell.
-        status: ``"ok"``, ``"deadlock"`` or ``"max_ticks"``.
-        done: per agent, whether it finished.
-        events: every conflict, replan and hold, in order.
-        tasks_left: per agent, how many of its milestones (task cells) it had not visited yet.
-
-    """
-
-    timed_paths: tuple[tuple[TimedCell, ...], ...]
-    conflicts: int
-    replans: int
-    holds: int
-    promotions: int
-    ticks: int
-    success: bool
-    status: str
-    done: tuple[bool, ...]
-    events: tuple[CbcaEvent, ...]
-    tasks_left: tuple[int, ...]
-
-    @property
-    def sum_of_costs(self) -> int:
-        """Sum over agents of the tick of their last move (ticks)."""
-        return sum(p[-1][2] for p in self.timed_paths)
-
-    @property
-    def makespan(self) -> int:
-        """The latest last-move tick over the agents (ticks)."""
-        return max((p[-1][2] for p in self.timed_paths), default=0)
-
-
-# --------------------------------------------------------------------------------------------------
-# Conflict geometry
-
-
-def _chebyshev(a: Cell, b: Cell) -> int:
-    return max(abs(a[0] - b[0]), abs(a[1] - b[1]))
-
-
-def move_conflict(a0: Cell, a1: Cell, b0: Cell, b1: Cell) -> str | None:
-    """Kind of conflict between moves ``a0 -> a1`` and ``b0 -> b1`` made in one tick, or None."""
-    if a1 == b1:
-        return "vertex"
-    if a0 != a1 and a1 == b0 and b1 == a0:
-        return "swap"
-    if (a0[0] != a1[0] and a0[1] != a1[1] and b0 == (a0[0], a1[1]) and b1 == (a1[0], a0[1])) or (
-        a0[0] != a1[0] and a0[1] != a1[1] and b0 == (a1[0], a0[1]) and b1 == (a0[0], a1[1])
-    ):
-        return "cross"
-    return None
-
-
-def executed_conflicts(
-    timed_paths: Sequence[Sequence[TimedCell]],
-) -> list[tuple[str, int, int, int]]:
-    """Every vertex, swap and cross conflict in executed paths, as ``(kind, i, j, tick)``.
-
-    Each path must hold one entry per tick from 0; an agent stays on its last cell after its path
-    ends.
-    ``tick`` is the tick at which the agents collide (the arrival tick for swaps and crosses).
-    """
-    if not timed_paths:
-        return []
-    horizon = max(len(p) for p in timed_paths)
-    pos = np.empty((len(timed_paths), horizon, 2), dtype=np.int64)
-    for i, p in enumerate(timed_paths):
-        arr = np.asarray([(r, c) for r, c, _ in p], dtype=np.int64)
-        ticks = [t for _, _, t in p]
-        if ticks != list(range(len(p))):
-            raise PlanningError(
-                f"timed path {i} must have one entry per tick from 0, got ticks {ticks[:8]}..."
-            )
-        pos[i, : len(p)] = arr
-        pos[i, len(p) :] = arr[-1]
-    out: list[tuple[str, int, int, int]] = []
-    n = len(timed_paths)
-    for i in range(n):
-        for j in range(i + 1, n):
-            a, b = pos[i], pos[j]
-            same = np.all(a == b, axis=1)
-            out += [("vertex", i, j, int(t)) for t in np.flatnonzero(same)]
-            a0, a1, b0, b1 = a[:-1], a[1:], b[:-1], b[1:]
-            moved = np.any(a0 != a1, axis=1)
-            swap = moved & np.all(a1 == b0, axis=1) & np.all(b1 == a0, axis=1)
-            out += [("swap", i, j, int(t) + 1) for t in np.flatnonzero(swap)]
-            diag = (a0[:, 0] != a1[:, 0]) & (a0[:, 1] != a1[:, 1])
-            c1 = (
-                (b0[:, 0] == a0[:, 0])
-                & (b0[:, 1] == a1[:, 1])
-                & (b1[:, 0] == a1[:, 0])
-                & (b1[:, 1] == a0[:, 1])
-            )
-            c2 = (
-                (b0[:, 0] == a1[:, 0])
-                & (b0[:, 1] == a0[:, 1])
-                & (b1[:, 0] == a0[:, 0])
-                & (b1[:, 1] == a1[:, 1])
-            )
-            out += [("cross", i, j, int(t) + 1) for t in np.flatnonzero(diag & (c1 | c2))]
-    return out
 
 
 # --------------------------------------------------------------------------------------------------
@@ -266,7 +152,7 @@ class CbcaState:
         for k, (r, c) in enumerate(cells):
             if not (0 <= r < rows and 0 <= c < cols) or self.blocked[r, c]:
                 raise PlanningError(f"path of agent {i}: cell {k} {(r, c)} is off the grid or blocked")
-            if k and _chebyshev(cells[k - 1], (r, c)) > 1:
+            if k and chebyshev(cells[k - 1], (r, c)) > 1:
                 raise PlanningError(
                     f"path of agent {i}: cells {k - 1} and {k} {cells[k - 1]} -> {(r, c)} "
                     "are not 8-neighbours"
@@ -327,7 +213,7 @@ class CbcaState:
         out: dict[int, list[int]] = {i: [] for i in range(self.n)}
         for i in range(self.n):
             for j in range(i + 1, self.n):
-                if _chebyshev(cur[i], cur[j]) <= self.radius:
+                if chebyshev(cur[i], cur[j]) <= self.radius:
                     out[i].append(j)
                     out[j].append(i)
         return out
@@ -460,7 +346,7 @@ class CbcaState:
             worst = None
             for i in range(self.n):
                 for j in range(i + 1, self.n):
-                    if _chebyshev(cur[i], cur[j]) > MIN_RADIUS:
+                    if chebyshev(cur[i], cur[j]) > MIN_RADIUS:
                         continue
                     if move_conflict(cur[i], nxt[i], cur[j], nxt[j]) is None:
                         continue
@@ -507,7 +393,7 @@ class CbcaState:
         """
         here = (int(here[0]), int(here[1]))
         cells = [here]
-        if nxt is not None and _chebyshev(here, nxt) == 1:
+        if nxt is not None and chebyshev(here, nxt) == 1:
             cells.append((int(nxt[0]), int(nxt[1])))
         self.plans[i] = self._checked(i, cells)
 
@@ -560,183 +446,3 @@ class CbcaState:
             self._pop_milestones(i)
         self.tick += 1
         return nxt
-
-
-# --------------------------------------------------------------------------------------------------
-# Whole plans
-
-
-def run_cbca(
-    blocked: np.ndarray,
-    paths: Sequence[Sequence[Cell]],
-    *,
-    danger_radius: int,
-    window: int,
-    milestones: Sequence[Sequence[Cell]] | None = None,
-    max_ticks: int | None = None,
-    stall_ticks: int | None = None,
-) -> CbcaResult:
-    """Execute ``paths`` (per agent, cells from start to last task) under CBCA; return timed paths.
-
-    ``max_ticks`` defaults to ``4 * longest path + 10 * agents * (window + share) + 50``. A run is
-    a deadlock (or a livelock of agents stepping back and forth) when for ``stall_ticks`` ticks
-    (default ``4 * (window + share) + 10``) no agent got further along its own route than it had
-    ever been (:meth:`CbcaState.progress`: planned ticks left). Only ticks in which some unfinished
-    agent has another within its danger region count (:attr:`CbcaState.engaged`): any other agent
-    just takes the next step of its plan, so a lone agent is never declared deadlocked. Either limit
-    ends the run with ``success=False`` and the paths executed so far.
-    """
-    state = CbcaState(blocked, paths, danger_radius=danger_radius, window=window, milestones=milestones)
-    longest = max((len(p) for p in state.plans), default=1)
-    if max_ticks is None:
-        max_ticks = 4 * longest + 10 * state.n * (state.window + state.share) + 50
-    if stall_ticks is None:
-        stall_ticks = 4 * (state.window + state.share) + 10
-    hist: list[list[TimedCell]] = [[(r, c, 0)] for r, c in state.cells()]
-    best = [state.progress(i) for i in range(state.n)]
-    stall = 0
-    status = "ok"
-    while not state.all_done:
-        if state.tick >= max_ticks:
-            status = "max_ticks"
-            break
-        if stall >= stall_ticks:
-            status = "deadlock"
-            break
-        nxt = state.step()
-        stall += state.engaged
-        for i in range(state.n):
-            now = state.progress(i)
-            if now > best[i]:
-                best[i] = now
-                stall = 0
-        for i, (r, c) in enumerate(nxt):
-            hist[i].append((r, c, state.tick))
-    if status != "ok":
-        state.events.append(
-            CbcaEvent(state.tick, status, tuple(i for i in range(state.n) if not state.done(i)))
-        )
-    timed = []
-    for h in hist:
-        k = len(h) - 1
-        while k > 0 and h[k][:2] == h[k - 1][:2]:
-            k -= 1
-        timed.append(tuple(h[: k + 1]))
-    return CbcaResult(
-        timed_paths=tuple(timed),
-        conflicts=state.conflicts,
-        replans=state.replans,
-        holds=state.holds,
-        promotions=state.promotions,
-        ticks=state.tick,
-        success=status == "ok",
-        status=status,
-        done=tuple(state.done(i) for i in range(state.n)),
-        events=tuple(state.events),
-        tasks_left=tuple(len(t) for t in state.todo),
-    )
-
-
-# --------------------------------------------------------------------------------------------------
-# Seeded instances for tests and benchmarks
-
-LAYOUTS = ("open", "corridor", "crossing", "swap")
-
-
-@dataclass(frozen=True)
-class CbcaInstance:
-    """A multi-UGV avoidance problem: a grid and distinct start and goal cells per agent."""
-
-    layout: str
-    blocked: np.ndarray
-    starts: tuple[Cell, ...]
-    goals: tuple[Cell, ...]
-
-
-def _free_cells(blocked: np.ndarray, mask: np.ndarray | None = None) -> list[Cell]:
-    ok = ~blocked if mask is None else (~blocked & mask)
-    return [(int(r), int(c)) for r, c in np.argwhere(ok)]
-
-
-def _pick(rng: np.random.Generator, cells: list[Cell], k: int, taken: set[Cell]) -> list[Cell]:
-    pool = [c for c in cells if c not in taken]
-    if len(pool) < k:
-        raise PlanningError(f"only {len(pool)} free cells for {k} agents")
-    idx = rng.choice(len(pool), size=k, replace=False)
-    return [pool[int(i)] for i in idx]
-
-
-def make_instance(rng: np.random.Generator, *, layout: str, size: int, n_agents: int) -> CbcaInstance:
-    """Draw a seeded ``size x size`` instance with ``n_agents`` UGVs, every goal reachable.
-
-    Layouts: ``"open"`` (10 % random obstacles, random starts and goals), ``"corridor"`` (two rooms
-    joined by a 1- or 2-cell corridor with side bays; agents cross head-on), ``"crossing"`` (two
-    2-cell corridors crossing in a plus; agents go to the opposite arm), ``"swap"`` (5 % obstacles;
-    agents in pairs exchange their cells).
-    """
-    from mission.astar import astar
-
-    if layout not in LAYOUTS:
-        raise PlanningError(f"unknown layout {layout!r}; expected one of {list(LAYOUTS)}")
-    n = int(size)
-    for _attempt in range(50):
-        blocked = np.zeros((n, n), dtype=bool)
-        cols = np.arange(n)[None, :]
-        if layout == "open":
-            blocked = rng.random((n, n)) < 0.10
-            free = _free_cells(blocked)
-            starts = _pick(rng, free, n_agents, set())
-            goals = _pick(rng, free, n_agents, set())
-        elif layout == "swap":
-            blocked = rng.random((n, n)) < 0.05
-            free = _free_cells(blocked)
-            cells = _pick(rng, free, n_agents + n_agents % 2, set())
-            starts, goals = [], []
-            for k in range(0, n_agents, 2):
-                a, b = cells[k], cells[k + 1]
-                starts += [a, b]
-                goals += [b, a]
-            starts, goals = starts[:n_agents], goals[:n_agents]
-            if n_agents % 2:  # an odd agent out goes somewhere else
-                goals[-1] = _pick(rng, free, 1, set(goals))[0]
-        elif layout == "corridor":
-            room = max(3, n // 5)
-            width = int(rng.integers(1, 3))
-            mid = n // 2
-            blocked[:] = True
-            blocked[:, :room] = False
-            blocked[:, n - room :] = False
-            blocked[mid : mid + width, :] = False
-            for c in range(room + 2, n - room - 1, int(rng.integers(3, 7))):
-                blocked[mid + width, c] = False  # a bay to step aside into
-            left = _free_cells(blocked, np.broadcast_to(cols < room, (n, n)))
-            right = _free_cells(blocked, np.broadcast_to(cols >= n - room, (n, n)))
-            half = (n_agents + 1) // 2
-            s_left = _pick(rng, left, half, set())
-            s_right = _pick(rng, right, n_agents - half, set())
-            g_right = _pick(rng, right, half, set(s_right))
-            g_left = _pick(rng, left, n_agents - half, set(s_left))
-            starts, goals = s_left + s_right, g_right + g_left
-        else:  # crossing
-            mid = n // 2
-            blocked[:] = True
-            blocked[mid - 1 : mid + 1, :] = False
-            blocked[:, mid - 1 : mid + 1] = False
-            ends = {
-                "w": [(mid - 1 + k, c) for k in range(2) for c in range(0, 3)],
-                "e": [(mid - 1 + k, c) for k in range(2) for c in range(n - 3, n)],
-                "s": [(r, mid - 1 + k) for k in range(2) for r in range(0, 3)],
-                "n": [(r, mid - 1 + k) for k in range(2) for r in range(n - 3, n)],
-            }
-            opposite = {"w": "e", "e": "w", "s": "n", "n": "s"}
-            order = [str(a) for a in rng.permutation(["w", "e", "s", "n"])]
-            starts, goals = [], []
-            for k in range(n_agents):
-                arm = order[k % 4]
-                starts += _pick(rng, ends[arm], 1, set(starts))
-                goals += _pick(rng, ends[opposite[arm]], 1, set(goals))
-        if len(set(starts)) < n_agents or len(set(goals)) < n_agents:
-            continue
-        if all(astar(blocked, s, g) is not None for s, g in zip(starts, goals, strict=True)):
-            return CbcaInstance(layout, blocked, tuple(starts), tuple(goals))
-    raise PlanningError(f"could not draw a solvable {layout} instance of {n}x{n} with {n_agents} agents")

@@ -13,7 +13,7 @@ Steps (DESIGN.md "One mission, as data", steps 2-5, and the thesis's hybrid meth
 5. A* per UGV leg through its bundle (UAV legs are straight lines at cruise altitude).
 6. Situation assessment (:mod:`mission.assessment`): re-run steps 3-5 with a doubled estimator
    budget while some UGV's ``|A* - estimate| / A*`` exceeds ``sa_threshold`` (``max_reruns``).
-7. CBCA (:func:`mission.cbca.run_cbca`) over the UGV timed paths (task cells as milestones). A
+7. CBCA (:func:`mission.cbca_run.run_cbca`) over the UGV timed paths (task cells as milestones). A
    run that ends before every UGV has finished its route (a deadlock among UGVs, or the tick
    limit) would leave a truncated plan: :func:`plan_mission` raises :class:`PlanningError` naming
    the status, the unfinished UGVs and the tasks they did not reach, and returns no plan.
@@ -43,7 +43,7 @@ import numpy as np
 from mission.assessment import AssessmentResult, Rerun, assess_and_rerun
 from mission.astar import GridPath, astar, dijkstra_lengths
 from mission.bids import BidAgent, BidTask, bundle_score, euclidean
-from mission.cbca import CbcaResult, run_cbca
+from mission.cbca_run import CbcaResult, run_cbca
 from mission.comm import CommGraph, make_comm_graph
 from mission.grid import Grid, build_grid, cell_of, center_of, check_placements
 from mission.iaca import IacaResult, run_iaca

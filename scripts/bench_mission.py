@@ -36,7 +36,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 
 from mission.astar import astar  # noqa: E402
-from mission.cbca import LAYOUTS, executed_conflicts, make_instance, run_cbca  # noqa: E402
+from mission.cbca_instances import LAYOUTS, make_instance  # noqa: E402
+from mission.cbca_run import run_cbca  # noqa: E402
+from mission.conflicts import executed_conflicts  # noqa: E402
 from mission.plan import plan_mission, plan_to_json  # noqa: E402
 from mission.scenario import load_scenario  # noqa: E402
 

@@ -8,14 +8,10 @@ import numpy as np
 import pytest
 
 from mission.astar import astar
-from mission.cbca import (
-    LAYOUTS,
-    CbcaState,
-    executed_conflicts,
-    make_instance,
-    move_conflict,
-    run_cbca,
-)
+from mission.cbca import CbcaState
+from mission.cbca_instances import LAYOUTS, make_instance
+from mission.cbca_run import run_cbca
+from mission.conflicts import executed_conflicts, move_conflict
 from models.errors import PlanningError
 
 

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from mission.astar import astar
-from mission.cbca import executed_conflicts, run_cbca
+from mission.cbca_run import run_cbca
+from mission.conflicts import executed_conflicts
 from mission.movingai import ScenRow, load_map, load_scen
 from mission.plan import plan_mission
 from mission.scenario import parse_scenario

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from mission.cbca import executed_conflicts
+from mission.conflicts import executed_conflicts
 from mission.scenario import load_scenario
 from scripts.mps import main
 

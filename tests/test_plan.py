@@ -10,7 +10,7 @@ import pytest
 from run_scenarios import CORRIDOR_TEAM, DEAD_CORRIDOR, HAIRPIN
 
 from mission.bids import BidAgent, BidTask, bundle_score
-from mission.cbca import executed_conflicts
+from mission.conflicts import executed_conflicts
 from mission.grid import center_of
 from mission.plan import bresenham, plan_mission, plan_to_json, polyline_m
 from mission.scenario import parse_scenario
