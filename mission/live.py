@@ -8,11 +8,11 @@ imports mujoco, so every rule is testable on plain arrays.
   bids come from the scenario's estimator (:class:`mission.plan.UgvEstimator`), UAV bids are
   straight lines. The comm graph is the scenario's, restricted to the active agents
   (:func:`active_subgraph`).
-- :func:`ugv_route`: the A* cells from a UGV's current cell through its bundle (task cells as
-  CBCA milestones), skipping tasks A* cannot reach.
 - :func:`route_gap`: the live situation assessment of Fig. 3.19: ``(executed + remaining -
   estimate) / estimate``, metres, signed (positive: the route turned out longer than the bid).
-- :func:`polyline_length`: metres along (x, y) points.
+
+Routes from a UGV's current cell through its bundle are :meth:`mission.legs.LegPlanner.route`;
+polyline lengths :func:`mission.legs.polyline_m`.
 
 Units: metres, cells ``(row, col)``; conversions only through :mod:`mission.grid`.
 """
@@ -30,7 +30,7 @@ from mission.bids import BidAgent, BidTask, euclidean
 from mission.comm import CommGraph
 from mission.grid import Grid
 from mission.iaca import IacaResult, run_iaca
-from mission.plan import LegPlanner, UgvEstimator
+from mission.plan import UgvEstimator
 from models.errors import PlanningError
 
 Cell = tuple[int, int]
@@ -71,11 +71,6 @@ class Reauction:
     estimates_m: dict[str, float]
     graph: CommGraph
     relinked: bool
-
-
-def polyline_length(points: Sequence[tuple[float, float]]) -> float:
-    """Metres along the (x, y) points."""
-    return float(sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(points)))
 
 
 def route_gap(executed_m: float, remaining_m: float, estimate_m: float) -> float:
@@ -152,22 +147,3 @@ def reauction(
         estimates[b.name] = est
     return Reauction(res, estimates, sub, relinked)
 
-
-def ugv_route(
-    legs: LegPlanner, start: Cell, goals: Sequence[tuple[str, Cell]]
-) -> tuple[list[Cell], list[str], list[str], float]:
-    """A* cells from ``start`` through ``goals`` (task name, cell) in order.
-
-    Returns (cells from ``start``, reached task names, unreachable task names, A* metres).
-    """
-    here, cells, reached, dropped, length = start, [start], [], [], 0.0
-    for name, goal in goals:
-        p = legs.leg(here, goal)
-        if p is None:
-            dropped.append(name)
-            continue
-        cells.extend(p.cells[1:])
-        length += p.length * legs.grid.cell_size
-        reached.append(name)
-        here = goal
-    return cells, reached, dropped, length

@@ -25,7 +25,8 @@ not shift another's. Same scenario and seed give the same plan.json (``wall_time
 cuts a search short; PRM's roadmap depends on thread timing (mission/sampling.py).
 
 The score is eq. 2.9 summed along the bundles as executed: UGV legs with their A* lengths, UAV legs
-straight (IACA's own, estimate-based score is kept as ``score_estimated``). A task whose A* leg
+straight (IACA's own, estimate-based score is kept as ``score_estimated``). The A* legs are
+:mod:`mission.legs`; the plan.json document is :mod:`mission.plan_json`. A task whose A* leg
 turns out unreachable is dropped from its bundle into ``unassigned`` with a warning.
 """
 
@@ -41,12 +42,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mission.assessment import AssessmentResult, Rerun, assess_and_rerun
-from mission.astar import GridPath, astar, dijkstra_lengths
+from mission.astar import dijkstra_lengths
 from mission.bids import BidAgent, BidTask, bundle_score, euclidean
 from mission.cbca_run import CbcaResult, run_cbca
 from mission.comm import CommGraph, make_comm_graph
 from mission.grid import Grid, build_grid, cell_of, center_of, check_placements
 from mission.iaca import IacaResult, run_iaca
+from mission.legs import LegPlanner, bresenham, polyline_m
 from mission.scenario import Scenario, scenario_error
 from models.errors import PlanningError, TerrainError
 from models.terrain import Terrain
@@ -201,68 +203,6 @@ def bid_agents(scenario: Scenario) -> list[BidAgent]:
 def bid_tasks(scenario: Scenario) -> list[BidTask]:
     """Return the scenario's tasks as the auction sees them."""
     return [BidTask(t.id, t.name, t.kind, t.position, t.profit) for t in scenario.tasks]
-
-
-# --------------------------------------------------------------------------------------------------
-# Paths
-
-
-class LegPlanner:
-    """A* legs between cells, each searched once (cached by (from cell, to cell))."""
-
-    def __init__(self, grid: Grid) -> None:
-        self.grid = grid
-        self._legs: dict[tuple[Cell, Cell], GridPath | None] = {}
-
-    def leg(self, a: Cell, b: Cell) -> GridPath | None:
-        """Return the A* path from cell ``a`` to cell ``b``, or None when unreachable."""
-        key = (a, b)
-        if key not in self._legs:
-            blocked = self.grid.blocked
-            self._legs[key] = None if blocked[a] or blocked[b] else astar(blocked, a, b)
-        return self._legs[key]
-
-    def bundle(
-        self, start_xy: tuple[float, float], tasks: Sequence[BidTask]
-    ) -> tuple[list[Cell], list[BidTask], list[BidTask], float]:
-        """Cells through ``tasks`` from ``start_xy``; (cells, reached, unreachable, A* metres)."""
-        here = self.grid.cell_of(*start_xy)
-        cells, reached, dropped, length = [here], [], [], 0.0
-        for t in tasks:
-            goal = self.grid.cell_of(*t.position)
-            p = self.leg(here, goal)
-            if p is None:
-                dropped.append(t)
-                continue
-            cells.extend(p.cells[1:])
-            length += p.length * self.grid.cell_size
-            reached.append(t)
-            here = goal
-        return cells, reached, dropped, length
-
-
-def bresenham(a: Cell, b: Cell) -> list[Cell]:
-    """8-connected cells of the straight line from cell ``a`` to cell ``b``, both included."""
-    (r0, c0), (r1, c1) = a, b
-    dr, dc = abs(r1 - r0), abs(c1 - c0)
-    sr, sc = (1 if r1 > r0 else -1), (1 if c1 > c0 else -1)
-    err = dc - dr
-    r, c, out = r0, c0, [(r0, c0)]
-    while (r, c) != (r1, c1):
-        e2 = 2 * err
-        if e2 > -dr:
-            err -= dr
-            c += sc
-        if e2 < dc:
-            err += dc
-            r += sr
-        out.append((r, c))
-    return out
-
-
-def polyline_m(points: Sequence[tuple[float, float]]) -> float:
-    """Metric length of a polyline of (x, y) metres."""
-    return float(sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(points)))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -515,115 +455,3 @@ def plan_mission(
         warnings=tuple(warnings),
     )
 
-
-# --------------------------------------------------------------------------------------------------
-# plan.json
-
-
-def _r(x: float, nd: int = 4) -> float | None:
-    """Round for JSON; infinities become None (JSON has no inf)."""
-    return None if not math.isfinite(x) else round(float(x), nd)
-
-
-def plan_to_json(plan: Plan) -> dict:
-    """Build the ``plan.json`` document of SCENARIO.md, plus documented extra fields.
-
-    Extras (docs/planning.md): ``score_estimated`` (IACA's score on the bid estimates),
-    ``iaca.extra_rounds``, ``iaca.messages_lost``, ``iaca.auctions`` (auctions run, re-runs
-    included) and ``iaca.all_auctions`` (iterations, rounds, messages, estimator legs summed over
-    them; the top-level counts are the kept auction's), ``estimator`` {name, budget_s, legs,
-    unsolved, time_s}, ``assessment`` {threshold, settled, gaps, reruns: [{index, agent, gap,
-    estimate_m, astar_m, budget_s, exceeded}]}, per agent ``astar_m`` and (UAVs) ``altitude_m``,
-    ``avoidance`` {holds, promotions, ticks, status, success, sum_of_costs, makespan}, ``comm``
-    {topology, edges, diameter}, ``warnings``.
-    """
-    s, it, a = plan.scenario, plan.iaca, plan.assessment
-    agents = {}
-    for name, ap in plan.agents.items():
-        d = {
-            "kind": ap.kind,
-            "bundle": list(ap.bundle),
-            "estimate_m": _r(ap.estimate_m),
-            "length_m": _r(ap.length_m),
-            "path": [[_r(x, 6), _r(y, 6)] for x, y in ap.path],
-            "cells": [[int(r), int(c), int(t)] for r, c, t in ap.cells],
-            "astar_m": _r(ap.astar_m),
-        }
-        if ap.altitude_m is not None:
-            d["altitude_m"] = _r(ap.altitude_m)
-        agents[name] = d
-    av = plan.avoidance
-    avoidance = {
-        "conflicts": 0,
-        "replans": 0,
-        "holds": 0,
-        "promotions": 0,
-        "ticks": 0,
-        "status": "ok",
-        "success": True,
-        "sum_of_costs": 0,
-        "makespan": 0,
-    }
-    if av is not None:
-        avoidance = {
-            "conflicts": av.conflicts,
-            "replans": av.replans,
-            "holds": av.holds,
-            "promotions": av.promotions,
-            "ticks": av.ticks,
-            "status": av.status,
-            "success": av.success,
-            "sum_of_costs": av.sum_of_costs,
-            "makespan": av.makespan,
-        }
-    return {
-        "scenario": s.name,
-        "seed": s.seed,
-        "allocation": {n: list(ap.bundle) for n, ap in plan.agents.items() if ap.bundle},
-        "unassigned": list(plan.unassigned),
-        "score": _r(plan.score),
-        "iaca": {
-            "iterations": it.iterations,
-            "consensus_rounds": it.consensus_rounds,
-            "messages": it.messages,
-            "reruns": len(a.reruns),
-            "extra_rounds": it.extra_rounds,
-            "messages_lost": it.messages_lost,
-            "auctions": plan.totals["auctions"],
-            "all_auctions": {k: v for k, v in plan.totals.items() if k != "auctions"},
-        },
-        "agents": agents,
-        "avoidance": avoidance,
-        "wall_time_s": _r(plan.wall_time_s, 3),
-        "score_estimated": _r(it.score),
-        "estimator": {
-            "name": plan.estimator.name,
-            "budget_s": _r(plan.estimator.budget_s, 6),
-            "legs": plan.estimator.legs,
-            "unsolved": plan.estimator.unsolved,
-            "time_s": _r(plan.estimator.time_s, 4),
-        },
-        "assessment": {
-            "threshold": s.allocation.sa_threshold,
-            "settled": a.settled,
-            "gaps": {n: _r(g) for n, g in a.gaps.items()},
-            "reruns": [
-                {
-                    "index": r.index,
-                    "agent": r.agent,
-                    "gap": _r(r.gap),
-                    "estimate_m": _r(r.estimate_m),
-                    "astar_m": _r(r.astar_m),
-                    "budget_s": _r(r.budget_s, 6),
-                    "exceeded": list(r.exceeded),
-                }
-                for r in a.reruns
-            ],
-        },
-        "comm": {
-            "topology": s.comm.topology,
-            "edges": [list(e) for e in sorted(plan.graph.edges)],
-            "diameter": plan.graph.diameter(),
-        },
-        "warnings": list(plan.warnings),
-    }

@@ -39,7 +39,8 @@ from mission.astar import astar  # noqa: E402
 from mission.cbca_instances import LAYOUTS, make_instance  # noqa: E402
 from mission.cbca_run import run_cbca  # noqa: E402
 from mission.conflicts import executed_conflicts  # noqa: E402
-from mission.plan import plan_mission, plan_to_json  # noqa: E402
+from mission.plan import plan_mission  # noqa: E402
+from mission.plan_json import plan_to_json  # noqa: E402
 from mission.scenario import load_scenario  # noqa: E402
 
 EXAMPLES = REPO / "examples"

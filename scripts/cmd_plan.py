@@ -30,7 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Plan the scenario and write the outputs; return the exit status."""
-    from mission.plan import plan_mission, plan_to_json
+    from mission.plan import plan_mission
+    from mission.plan_json import plan_to_json
     from mission.scenario import load_scenario
     from models.errors import PlanningError
     from models.outputs import atomic_path, check_out_dir, prepare_out_dir, write_json

@@ -260,7 +260,8 @@ def _execute(
     wall0: float,
 ) -> dict[str, Any]:
     """Plan, build the world and run the loop (module docstring); write the outputs."""
-    from mission.plan import plan_mission, plan_to_json
+    from mission.plan import plan_mission
+    from mission.plan_json import plan_to_json
     from models.scene import RobotPlacement, SceneOptions, TaskMarker
     from sim.follower import make_follower
     from sim.progress import MissionProgress, planned_end_s, remaining_end_s

@@ -57,8 +57,9 @@ import numpy as np
 from mission.bids import BidTask
 from mission.cbca import CbcaState
 from mission.grid import center_of
-from mission.live import LiveAgent, polyline_length, reauction, route_gap, ugv_route
-from mission.plan import LegPlanner, Plan
+from mission.legs import LegPlanner, polyline_m
+from mission.live import LiveAgent, reauction, route_gap
+from mission.plan import Plan
 from models.errors import PlanningError
 from sim.run_common import TIP_LIMIT_DEG
 
@@ -344,7 +345,7 @@ class MissionTask:
             return
         here = self._cell_here(world, name)
         goals = [(t, self.task_cells[t]) for t in st.bundle]
-        cells, _reached, dropped, _ = ugv_route(self.legs, here, goals)
+        cells, _reached, dropped, _ = self.legs.route(here, goals)
         for t in dropped:
             st.bundle.remove(t)
             self.unassigned.append(t)
@@ -432,7 +433,7 @@ class MissionTask:
                     if c != dedup[-1]:
                         dedup.append(c)
                 self._give_cells(world, n, dedup or [self._cell_here(world, n)])
-                st.gap_at_bid = route_gap(0.0, polyline_length(st.route_xy), st.estimate_m)
+                st.gap_at_bid = route_gap(0.0, polyline_m(st.route_xy), st.estimate_m)
             else:
                 self._route_for(world, n)
         self._build_cbca(world)
@@ -885,7 +886,7 @@ class MissionTask:
             self._route_for(world, n)
             st = self.agents[n]
             if st.kind == "ugv":
-                st.gap_at_bid = route_gap(0.0, polyline_length(st.route_xy), st.estimate_m)
+                st.gap_at_bid = route_gap(0.0, polyline_m(st.route_xy), st.estimate_m)
         self._build_cbca(world)
         rec = {
             "index": k,

@@ -12,7 +12,9 @@ from run_scenarios import CORRIDOR_TEAM, DEAD_CORRIDOR, HAIRPIN
 from mission.bids import BidAgent, BidTask, bundle_score
 from mission.conflicts import executed_conflicts
 from mission.grid import center_of
-from mission.plan import bresenham, plan_mission, plan_to_json, polyline_m
+from mission.legs import bresenham, polyline_m
+from mission.plan import plan_mission
+from mission.plan_json import plan_to_json
 from mission.scenario import parse_scenario
 from models.errors import PlanningError, ScenarioError
 

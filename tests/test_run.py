@@ -12,8 +12,8 @@ from run_scenarios import SMALL
 from mission.bids import BidTask
 from mission.comm import CommGraph
 from mission.grid import Grid
-from mission.live import LiveAgent, active_subgraph, reauction, route_gap, ugv_route
-from mission.plan import LegPlanner
+from mission.legs import LegPlanner
+from mission.live import LiveAgent, active_subgraph, reauction, route_gap
 from mission.scenario import parse_scenario
 from models.errors import InputError
 
@@ -116,7 +116,7 @@ def test_reauction_gives_remaining_tasks_to_the_active_agents(rng):
     assert math.isclose(res.estimates_m["ugv_a"], 7.0)
     assert math.isclose(res.estimates_m["uav_c"], 2.0)
     legs = LegPlanner(grid)
-    cells, reached, dropped, length = ugv_route(legs, (0, 1), [("north", (8, 1)), ("south", (1, 8))])
+    cells, reached, dropped, length = legs.route((0, 1), [("north", (8, 1)), ("south", (1, 8))])
     assert reached == ["north", "south"] and not dropped
     assert cells[0] == (0, 1)
     assert any(r == 5 and c >= 10 for r, c in cells)  # around the wall's east end

@@ -118,7 +118,8 @@ def _scenario(task: RunTask):
 
 def run_plan(task: RunTask) -> dict[str, Any]:
     """The ``plan`` command: IACA + A* + assessment + CBCA on the grid (mission.plan)."""
-    from mission.plan import plan_mission, plan_to_json
+    from mission.plan import plan_mission
+    from mission.plan_json import plan_to_json
 
     scenario = _scenario(task)
     plan = plan_mission(scenario, estimator=task.options.get("estimator"))
@@ -156,8 +157,9 @@ def run_plan(task: RunTask) -> dict[str, Any]:
 def _optimum(plan: Any) -> float | None:
     """The MILP optimum of the bid model with the executed leg lengths, when the instance is small."""
     from mission.bids import euclidean, speeds_differ
+    from mission.legs import LegPlanner
     from mission.optimum import MAX_AGENTS, MAX_TASKS, optimum_milp
-    from mission.plan import LegPlanner, bid_agents, bid_tasks
+    from mission.plan import bid_agents, bid_tasks
 
     s = plan.scenario
     if len(s.agents) > MAX_AGENTS or len(s.tasks) > MAX_TASKS or not s.tasks:
