@@ -30,6 +30,8 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from mission.grid_heap import sift_down, sift_up
+from mission.jps import jps, trace_jumps
 from models.errors import PlanningError
 
 SQRT2 = math.sqrt(2.0)
@@ -61,61 +63,7 @@ class GridPath:
 
 
 # --------------------------------------------------------------------------------------------------
-# numba core: binary heap over (f, h, index) and one search routine for A* and Dijkstra
-
-
-@numba.njit(cache=True, inline="always")
-def _before(heap, a, fb, gb, ib):
-    """Whether heap row ``a`` goes before (fb, gb, ib).
-
-    Lower f first, then higher g (smaller h: nearer the goal), then the lower flat index.
-    """
-    fa = heap[a, 0]
-    if fa != fb:
-        return fa < fb
-    ga = heap[a, 1]
-    if ga != gb:
-        return ga > gb
-    return heap[a, 2] < ib
-
-
-@numba.njit(cache=True, inline="always")
-def _sift_up(heap, pos, f, g, i):
-    """Push entry (f, g, i) into the binary heap whose first free slot is ``pos``."""
-    while pos > 0:
-        up = (pos - 1) >> 1
-        if _before(heap, up, f, g, i):
-            break
-        heap[pos, 0] = heap[up, 0]
-        heap[pos, 1] = heap[up, 1]
-        heap[pos, 2] = heap[up, 2]
-        pos = up
-    heap[pos, 0] = f
-    heap[pos, 1] = g
-    heap[pos, 2] = i
-
-
-@numba.njit(cache=True, inline="always")
-def _sift_down(heap, size):
-    """Pop the root of the binary heap: move entry ``size`` (the old last one) down from the root."""
-    lf, lg, li = heap[size, 0], heap[size, 1], heap[size, 2]
-    pos = 0
-    while True:
-        child = 2 * pos + 1
-        if child >= size:
-            break
-        if child + 1 < size and _before(heap, child + 1, heap[child, 0], heap[child, 1], heap[child, 2]):
-            child += 1
-        if _before(heap, child, lf, lg, li):
-            heap[pos, 0] = heap[child, 0]
-            heap[pos, 1] = heap[child, 1]
-            heap[pos, 2] = heap[child, 2]
-            pos = child
-        else:
-            break
-    heap[pos, 0] = lf
-    heap[pos, 1] = lg
-    heap[pos, 2] = li
+# numba core: one search routine for A* and Dijkstra (the heap is mission.grid_heap, JPS mission.jps)
 
 
 @numba.njit(cache=True)
@@ -156,7 +104,7 @@ def _search(blocked, cost, weighted, width, start, goal, hmul):
         gcur = heap[0, 1]
         size -= 1
         if size > 0:  # pop: sift the last entry down from the root
-            _sift_down(heap, size)
+            sift_down(heap, size)
         if gcur > g[cur]:
             continue  # stale: a better entry of this node was popped before
         if cur == goal:
@@ -190,227 +138,9 @@ def _search(blocked, cost, weighted, width, start, goal, hmul):
                     bigger = np.empty((cap, 3))
                     bigger[:size] = heap[:size]
                     heap = bigger
-                _sift_up(heap, size, fv, ng, nb)  # push
+                sift_up(heap, size, fv, ng, nb)  # push
                 size += 1
     return g, parent
-
-
-@numba.njit(cache=True, inline="always")
-def _jump_straight(blocked, n, o, p1, p2, goal):
-    """Jump from cell ``n`` along straight offset ``o``; ``p1``/``p2`` are the perpendicular offsets.
-
-    Returns the first jump point (the goal, or a cell with a forced neighbour: a free side cell
-    whose cell behind is blocked) or -1 when a blocked cell ends the ray.
-    """
-    while True:
-        if blocked[n]:
-            return -1
-        if n == goal:
-            return n
-        if (not blocked[n + p1] and blocked[n + p1 - o]) or (not blocked[n + p2] and blocked[n + p2 - o]):
-            return n
-        n += o
-
-
-@numba.njit(cache=True)
-def _jump_diagonal(blocked, n, ox, oy, width, goal):
-    """Jump from cell ``n`` diagonally (column offset ``ox``, row offset ``oy``); -1 if none."""
-    while True:
-        if blocked[n]:
-            return -1
-        if n == goal:
-            return n
-        if (
-            _jump_straight(blocked, n + ox, ox, width, -width, goal) >= 0
-            or _jump_straight(blocked, n + oy, oy, 1, -1, goal) >= 0
-        ):
-            return n
-        if blocked[n + ox] or blocked[n + oy]:  # the next diagonal step would cut a corner
-            return -1
-        n += ox + oy
-
-
-@numba.njit(cache=True)
-def _jps(blocked, width, start, goal):
-    """Jump point search (Harabor & Grastien 2011) for unit-cost grids without corner cutting.
-
-    Same heap order, octile heuristic and result lengths as :func:`_search`; it expands only jump
-    points. Returns (g, parent) over jump points: parent chains are straight or diagonal segments.
-    """
-    n = blocked.size
-    g = np.full(n, np.inf)
-    parent = np.full(n, -1, dtype=np.int32)
-    cap = 4096
-    heap = np.empty((cap, 3))
-    gr = goal // width
-    gc = goal % width
-    k2 = SQRT2 - 1.0
-    cand_r = np.empty(8, dtype=np.int64)
-    cand_c = np.empty(8, dtype=np.int64)
-    g[start] = 0.0
-    dr0 = abs(start // width - gr)
-    dc0 = abs(start % width - gc)
-    heap[0, 0] = max(dr0, dc0) + k2 * min(dr0, dc0)
-    heap[0, 1] = 0.0
-    heap[0, 2] = start
-    size = 1
-    while size > 0:
-        cur = int(heap[0, 2])
-        gcur = heap[0, 1]
-        size -= 1
-        if size > 0:
-            _sift_down(heap, size)
-        if gcur > g[cur]:
-            continue
-        if cur == goal:
-            break
-        cr = cur // width
-        cc = cur - cr * width
-        # candidate directions (d_row, d_col), pruned by the direction we arrived from
-        m = 0
-        par = parent[cur]
-        if par < 0:
-            for dr in (1, 0, -1):
-                for dc in (-1, 0, 1):
-                    if dr == 0 and dc == 0:
-                        continue
-                    if blocked[cur + dr * width + dc]:
-                        continue
-                    if dr != 0 and dc != 0 and (blocked[cur + dr * width] or blocked[cur + dc]):
-                        continue
-                    cand_r[m] = dr
-                    cand_c[m] = dc
-                    m += 1
-        else:
-            pr = par // width
-            pc = par - pr * width
-            dr = (cr > pr) - (cr < pr)
-            dc = (cc > pc) - (cc < pc)
-            if dr != 0 and dc != 0:
-                free_r = not blocked[cur + dr * width]
-                free_c = not blocked[cur + dc]
-                if free_r:
-                    cand_r[m] = dr
-                    cand_c[m] = 0
-                    m += 1
-                if free_c:
-                    cand_r[m] = 0
-                    cand_c[m] = dc
-                    m += 1
-                if free_r and free_c:
-                    cand_r[m] = dr
-                    cand_c[m] = dc
-                    m += 1
-            elif dc != 0:
-                nxt = not blocked[cur + dc]
-                up = not blocked[cur + width]
-                down = not blocked[cur - width]
-                if nxt:
-                    cand_r[m] = 0
-                    cand_c[m] = dc
-                    m += 1
-                    if up:
-                        cand_r[m] = 1
-                        cand_c[m] = dc
-                        m += 1
-                    if down:
-                        cand_r[m] = -1
-                        cand_c[m] = dc
-                        m += 1
-                if up:
-                    cand_r[m] = 1
-                    cand_c[m] = 0
-                    m += 1
-                if down:
-                    cand_r[m] = -1
-                    cand_c[m] = 0
-                    m += 1
-            else:
-                nxt = not blocked[cur + dr * width]
-                right = not blocked[cur + 1]
-                left = not blocked[cur - 1]
-                if nxt:
-                    cand_r[m] = dr
-                    cand_c[m] = 0
-                    m += 1
-                    if right:
-                        cand_r[m] = dr
-                        cand_c[m] = 1
-                        m += 1
-                    if left:
-                        cand_r[m] = dr
-                        cand_c[m] = -1
-                        m += 1
-                if right:
-                    cand_r[m] = 0
-                    cand_c[m] = 1
-                    m += 1
-                if left:
-                    cand_r[m] = 0
-                    cand_c[m] = -1
-                    m += 1
-        for k in range(m):
-            dr = cand_r[k]
-            dc = cand_c[k]
-            step = dr * width + dc
-            if dr != 0 and dc != 0:
-                jp = _jump_diagonal(blocked, cur + step, dc, dr * width, width, goal)
-            elif dc != 0:
-                jp = _jump_straight(blocked, cur + step, step, width, -width, goal)
-            else:
-                jp = _jump_straight(blocked, cur + step, step, 1, -1, goal)
-            if jp < 0:
-                continue
-            jr = jp // width
-            jc = jp - jr * width
-            ar = abs(jr - cr)
-            ac = abs(jc - cc)
-            ng = gcur + (max(ar, ac) + k2 * min(ar, ac))
-            if ng < g[jp]:
-                g[jp] = ng
-                parent[jp] = cur
-                hr = abs(jr - gr)
-                hc = abs(jc - gc)
-                fv = ng + (max(hr, hc) + k2 * min(hr, hc))
-                if size == cap:
-                    cap *= 2
-                    bigger = np.empty((cap, 3))
-                    bigger[:size] = heap[:size]
-                    heap = bigger
-                _sift_up(heap, size, fv, ng, jp)  # push
-                size += 1
-    return g, parent
-
-
-@numba.njit(cache=True)
-def _trace_jumps(parent, goal, width):
-    """Every cell from start to goal along the jump-point chain, and the octile length."""
-    count = 1
-    cur = goal
-    while parent[cur] >= 0:
-        p = parent[cur]
-        count += max(abs(cur // width - p // width), abs(cur % width - p % width))
-        cur = p
-    out = np.empty(count, dtype=np.int64)
-    k = count - 1
-    cur = goal
-    out[k] = cur
-    while parent[cur] >= 0:
-        p = parent[cur]
-        dr = (cur // width > p // width) - (cur // width < p // width)
-        dc = (cur % width > p % width) - (cur % width < p % width)
-        step = dr * width + dc
-        x = cur
-        while x != p:
-            x -= step
-            k -= 1
-            out[k] = x
-        cur = p
-    length = 0.0
-    for i in range(1, count):
-        d = abs(out[i] - out[i - 1])
-        length += 1.0 if (d == 1 or d == width) else SQRT2
-    return out, length
 
 
 @numba.njit(cache=True)
@@ -492,8 +222,8 @@ def astar(
         g, parent = _search(flat, cflat, weighted, width, si, gi, hmul)
         trace = _trace
     else:
-        g, parent = _jps(flat, width, si, gi)
-        trace = _trace_jumps
+        g, parent = jps(flat, width, si, gi)
+        trace = trace_jumps
     if not math.isfinite(g[gi]):
         return None
     idx, length = trace(parent, gi, width)

@@ -1,0 +1,64 @@
+"""A binary heap over (f, g, flat index) rows for the numba grid searches (:mod:`mission.astar`).
+
+Rows are ``[f, g, index]``; the order is smaller f first, then larger g (nearer the goal), then the
+smaller flat index, so ties break the same way on every run. The helpers are inlined into the
+searches that call them.
+"""
+
+from __future__ import annotations
+
+import numba
+
+
+@numba.njit(cache=True, inline="always")
+def before(heap, a, fb, gb, ib):
+    """Whether heap row ``a`` goes before (fb, gb, ib).
+
+    Lower f first, then higher g (smaller h: nearer the goal), then the lower flat index.
+    """
+    fa = heap[a, 0]
+    if fa != fb:
+        return fa < fb
+    ga = heap[a, 1]
+    if ga != gb:
+        return ga > gb
+    return heap[a, 2] < ib
+
+
+@numba.njit(cache=True, inline="always")
+def sift_up(heap, pos, f, g, i):
+    """Push entry (f, g, i) into the binary heap whose first free slot is ``pos``."""
+    while pos > 0:
+        up = (pos - 1) >> 1
+        if before(heap, up, f, g, i):
+            break
+        heap[pos, 0] = heap[up, 0]
+        heap[pos, 1] = heap[up, 1]
+        heap[pos, 2] = heap[up, 2]
+        pos = up
+    heap[pos, 0] = f
+    heap[pos, 1] = g
+    heap[pos, 2] = i
+
+
+@numba.njit(cache=True, inline="always")
+def sift_down(heap, size):
+    """Pop the root of the binary heap: move entry ``size`` (the old last one) down from the root."""
+    lf, lg, li = heap[size, 0], heap[size, 1], heap[size, 2]
+    pos = 0
+    while True:
+        child = 2 * pos + 1
+        if child >= size:
+            break
+        if child + 1 < size and before(heap, child + 1, heap[child, 0], heap[child, 1], heap[child, 2]):
+            child += 1
+        if before(heap, child, lf, lg, li):
+            heap[pos, 0] = heap[child, 0]
+            heap[pos, 1] = heap[child, 1]
+            heap[pos, 2] = heap[child, 2]
+            pos = child
+        else:
+            break
+    heap[pos, 0] = lf
+    heap[pos, 1] = lg
+    heap[pos, 2] = li

@@ -1,0 +1,235 @@
+"""Jump point search (Harabor & Grastien 2011) on the padded flat grid, without corner cutting.
+
+The unit-cost kernel behind :func:`mission.astar.astar`: the same heap order, octile heuristic and
+optimal lengths as plain A*, but only jump points (the goal, or a cell with a forced neighbour)
+enter the open list, which is several times faster on room and maze maps. Runs in numba.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from mission.grid_heap import sift_down, sift_up
+
+SQRT2 = math.sqrt(2.0)
+
+
+@numba.njit(cache=True, inline="always")
+def _jump_straight(blocked, n, o, p1, p2, goal):
+    """Jump from cell ``n`` along straight offset ``o``; ``p1``/``p2`` are the perpendicular offsets.
+
+    Returns the first jump point (the goal, or a cell with a forced neighbour: a free side cell
+    whose cell behind is blocked) or -1 when a blocked cell ends the ray.
+    """
+    while True:
+        if blocked[n]:
+            return -1
+        if n == goal:
+            return n
+        if (not blocked[n + p1] and blocked[n + p1 - o]) or (not blocked[n + p2] and blocked[n + p2 - o]):
+            return n
+        n += o
+
+
+@numba.njit(cache=True)
+def _jump_diagonal(blocked, n, ox, oy, width, goal):
+    """Jump from cell ``n`` diagonally (column offset ``ox``, row offset ``oy``); -1 if none."""
+    while True:
+        if blocked[n]:
+            return -1
+        if n == goal:
+            return n
+        if (
+            _jump_straight(blocked, n + ox, ox, width, -width, goal) >= 0
+            or _jump_straight(blocked, n + oy, oy, 1, -1, goal) >= 0
+        ):
+            return n
+        if blocked[n + ox] or blocked[n + oy]:  # the next diagonal step would cut a corner
+            return -1
+        n += ox + oy
+
+
+@numba.njit(cache=True)
+def jps(blocked, width, start, goal):
+    """Jump point search (Harabor & Grastien 2011) for unit-cost grids without corner cutting.
+
+    Same heap order, octile heuristic and result lengths as :func:`mission.astar._search`; it expands
+    only jump points. Returns (g, parent) over jump points: parent chains are straight or diagonal segments.
+    """
+    n = blocked.size
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int32)
+    cap = 4096
+    heap = np.empty((cap, 3))
+    gr = goal // width
+    gc = goal % width
+    k2 = SQRT2 - 1.0
+    cand_r = np.empty(8, dtype=np.int64)
+    cand_c = np.empty(8, dtype=np.int64)
+    g[start] = 0.0
+    dr0 = abs(start // width - gr)
+    dc0 = abs(start % width - gc)
+    heap[0, 0] = max(dr0, dc0) + k2 * min(dr0, dc0)
+    heap[0, 1] = 0.0
+    heap[0, 2] = start
+    size = 1
+    while size > 0:
+        cur = int(heap[0, 2])
+        gcur = heap[0, 1]
+        size -= 1
+        if size > 0:
+            sift_down(heap, size)
+        if gcur > g[cur]:
+            continue
+        if cur == goal:
+            break
+        cr = cur // width
+        cc = cur - cr * width
+        # candidate directions (d_row, d_col), pruned by the direction we arrived from
+        m = 0
+        par = parent[cur]
+        if par < 0:
+            for dr in (1, 0, -1):
+                for dc in (-1, 0, 1):
+                    if dr == 0 and dc == 0:
+                        continue
+                    if blocked[cur + dr * width + dc]:
+                        continue
+                    if dr != 0 and dc != 0 and (blocked[cur + dr * width] or blocked[cur + dc]):
+                        continue
+                    cand_r[m] = dr
+                    cand_c[m] = dc
+                    m += 1
+        else:
+            pr = par // width
+            pc = par - pr * width
+            dr = (cr > pr) - (cr < pr)
+            dc = (cc > pc) - (cc < pc)
+            if dr != 0 and dc != 0:
+                free_r = not blocked[cur + dr * width]
+                free_c = not blocked[cur + dc]
+                if free_r:
+                    cand_r[m] = dr
+                    cand_c[m] = 0
+                    m += 1
+                if free_c:
+                    cand_r[m] = 0
+                    cand_c[m] = dc
+                    m += 1
+                if free_r and free_c:
+                    cand_r[m] = dr
+                    cand_c[m] = dc
+                    m += 1
+            elif dc != 0:
+                nxt = not blocked[cur + dc]
+                up = not blocked[cur + width]
+                down = not blocked[cur - width]
+                if nxt:
+                    cand_r[m] = 0
+                    cand_c[m] = dc
+                    m += 1
+                    if up:
+                        cand_r[m] = 1
+                        cand_c[m] = dc
+                        m += 1
+                    if down:
+                        cand_r[m] = -1
+                        cand_c[m] = dc
+                        m += 1
+                if up:
+                    cand_r[m] = 1
+                    cand_c[m] = 0
+                    m += 1
+                if down:
+                    cand_r[m] = -1
+                    cand_c[m] = 0
+                    m += 1
+            else:
+                nxt = not blocked[cur + dr * width]
+                right = not blocked[cur + 1]
+                left = not blocked[cur - 1]
+                if nxt:
+                    cand_r[m] = dr
+                    cand_c[m] = 0
+                    m += 1
+                    if right:
+                        cand_r[m] = dr
+                        cand_c[m] = 1
+                        m += 1
+                    if left:
+                        cand_r[m] = dr
+                        cand_c[m] = -1
+                        m += 1
+                if right:
+                    cand_r[m] = 0
+                    cand_c[m] = 1
+                    m += 1
+                if left:
+                    cand_r[m] = 0
+                    cand_c[m] = -1
+                    m += 1
+        for k in range(m):
+            dr = cand_r[k]
+            dc = cand_c[k]
+            step = dr * width + dc
+            if dr != 0 and dc != 0:
+                jp = _jump_diagonal(blocked, cur + step, dc, dr * width, width, goal)
+            elif dc != 0:
+                jp = _jump_straight(blocked, cur + step, step, width, -width, goal)
+            else:
+                jp = _jump_straight(blocked, cur + step, step, 1, -1, goal)
+            if jp < 0:
+                continue
+            jr = jp // width
+            jc = jp - jr * width
+            ar = abs(jr - cr)
+            ac = abs(jc - cc)
+            ng = gcur + (max(ar, ac) + k2 * min(ar, ac))
+            if ng < g[jp]:
+                g[jp] = ng
+                parent[jp] = cur
+                hr = abs(jr - gr)
+                hc = abs(jc - gc)
+                fv = ng + (max(hr, hc) + k2 * min(hr, hc))
+                if size == cap:
+                    cap *= 2
+                    bigger = np.empty((cap, 3))
+                    bigger[:size] = heap[:size]
+                    heap = bigger
+                sift_up(heap, size, fv, ng, jp)  # push
+                size += 1
+    return g, parent
+
+
+@numba.njit(cache=True)
+def trace_jumps(parent, goal, width):
+    """Every cell from start to goal along the jump-point chain, and the octile length."""
+    count = 1
+    cur = goal
+    while parent[cur] >= 0:
+        p = parent[cur]
+        count += max(abs(cur // width - p // width), abs(cur % width - p % width))
+        cur = p
+    out = np.empty(count, dtype=np.int64)
+    k = count - 1
+    cur = goal
+    out[k] = cur
+    while parent[cur] >= 0:
+        p = parent[cur]
+        dr = (cur // width > p // width) - (cur // width < p // width)
+        dc = (cur % width > p % width) - (cur % width < p % width)
+        step = dr * width + dc
+        x = cur
+        while x != p:
+            x -= step
+            k -= 1
+            out[k] = x
+        cur = p
+    length = 0.0
+    for i in range(1, count):
+        d = abs(out[i] - out[i - 1])
+        length += 1.0 if (d == 1 or d == width) else SQRT2
+    return out, length
