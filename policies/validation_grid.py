@@ -8,7 +8,7 @@ the same approximate path (its planner seeds come from the same reset).
 
 Controllers (:data:`CONTROLLERS`): every policy of :data:`policies.policy.POLICIES` (``astar`` is the
 oracle on the true tau-weighted 4-connected grid, ``a2c``/``dqn``/``q`` the learned ones, ``greedy``
-and ``random`` the baselines) plus ``ga``, the GA local planner's multi-step :func:`mission.ga.walk`
+and ``random`` the baselines) plus ``ga``, the GA local planner's multi-step :func:`mission.ga_walk.walk`
 (thesis 3.3) over the crop's heights with an exact A* path estimator.
 
 A grid record (:func:`policy_grid_run`, :func:`ga_grid_run`, JSON-ready): ``success`` (perfect
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mission.features import slope_map_deg
-from mission.ga import WalkConfig, astar_planner, walk
+from mission.ga_walk import WalkConfig, astar_planner, walk
 from mission.grid import cell_of, center_of
 from mission.robot_limits import RobotLimits, first_violation
 from models.errors import InputError
@@ -229,7 +229,7 @@ def ga_grid_run(
     max_steps: int | None = None,
     limits: RobotLimits | None = None,
 ) -> dict:
-    """Walk the GA local planner (mission.ga.walk) from start to goal on the episode's crop.
+    """Walk the GA local planner (mission.ga_walk.walk) from start to goal on the episode's crop.
 
     With ``limits`` the walk marks the neighbours under the robot's tau threshold as obstacles
     (``WalkConfig.tau_block``), as the oracle keeps off them.

@@ -176,7 +176,7 @@ def _tile(size: int = 100):
 
 def bench_walks(pairs: int = 50, seed: int = 0, planner: str = "astar", figure: Path | None = None) -> dict:
     """GA walks over ``pairs`` seeded start/goal pairs on a 100 x 100 DEM crop: success and steps."""
-    from mission.ga import WalkConfig, astar_planner, estimator_planner, walk
+    from mission.ga_walk import WalkConfig, astar_planner, estimator_planner, walk
     from mission.traversability import tau_maps
 
     tile, name = _tile()

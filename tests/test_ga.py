@@ -6,8 +6,6 @@ import pytest
 from mission.ga import (
     GAConfig,
     LocalProblem,
-    WalkConfig,
-    astar_planner,
     bit_string_affinity,
     bits_to_int,
     closest_point_on_polyline,
@@ -16,8 +14,8 @@ from mission.ga import (
     int_to_bits,
     run_ga,
     thesis_example,
-    walk,
 )
+from mission.ga_walk import WalkConfig, astar_planner, walk
 from models.errors import InputError
 from models.terrain import procedural
 
