@@ -10,7 +10,7 @@ Pieces used by ``scripts/calibrate_traversability.py`` (docs/calibration.md):
 * :func:`roc_auc`, :func:`roc_curve`, :func:`best_threshold`, :func:`confusion` - how well a score
   separates successes (label True) from failures; higher score = predicted traversable.
 * :func:`config_from_breaks` / :func:`breaks_of` - the eight break points tuned (slope and roughness
-  set edges) to and from a :class:`~mission.fuzzy.FuzzyConfig`; :func:`tilted_plane_ok` - the
+  set edges) to and from a :class:`~mission.fuzzy_config.FuzzyConfig`; :func:`tilted_plane_ok` - the
   monotonicity contract every tuned config must keep; :func:`tune` - seeded random search plus
   coordinate refinement of the break points maximising the AUC on a tuning split.
 
@@ -27,7 +27,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mission.features import roughness_map_m, slope_map_deg
-from mission.fuzzy import FuzzyConfig, FuzzyVariable, mamdani_exact
+from mission.fuzzy import mamdani_exact
+from mission.fuzzy_config import FuzzyConfig, FuzzyVariable
 from models.errors import InputError
 
 AGGREGATES = ("min", "mean")

@@ -82,7 +82,7 @@ def tau_model_id() -> str:
     import json
     from dataclasses import asdict
 
-    from mission.fuzzy import FuzzyConfig
+    from mission.fuzzy_config import FuzzyConfig
 
     text = json.dumps(asdict(FuzzyConfig()), sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:12]

@@ -92,7 +92,7 @@ with the same figures. Evaluation is on the held-out tile (`pypi_lidar/dem.tif` 
 never trained on; the training tiles are tahoe_lidar_bareearth.tif, demsd2011.tif, gabilan.bil (1 m
 cells) plus seeded procedural terrain (policies/tiles.py). Load with
 `policies.policy.load_policy("<algo>")`. The inputs' tau is the perception floor's fuzzy model as it
-was at training time (`tau_model`, a fingerprint of `mission.fuzzy.FuzzyConfig()`); after a change of
+was at training time (`tau_model`, a fingerprint of `mission.fuzzy_config.FuzzyConfig()`); after a change of
 those defaults, retrain and re-ship.
 """
 

@@ -371,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
         route_scores,
         tune,
     )
-    from mission.fuzzy import FuzzyConfig
+    from mission.fuzzy_config import FuzzyConfig
 
     if args.dem_dir.is_dir():
         tiles = [t for t in TILES if (args.dem_dir / TILES[t][0]).is_file()]

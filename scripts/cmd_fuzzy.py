@@ -64,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from mission.fuzzy import FuzzyConfig, FuzzyModel
+    from mission.fuzzy import FuzzyModel
+    from mission.fuzzy_config import FuzzyConfig
     from models.outputs import check_out_dir, prepare_out_dir
 
     check_out_dir(args.out)

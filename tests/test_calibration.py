@@ -18,7 +18,8 @@ from mission.calibration import (
     tilted_plane_ok,
     tune,
 )
-from mission.fuzzy import FuzzyConfig, FuzzyModel
+from mission.fuzzy import FuzzyModel
+from mission.fuzzy_config import FuzzyConfig
 from mission.traversability import tau_maps
 from models.errors import InputError
 from models.terrain import procedural

@@ -3,7 +3,8 @@ import json
 import numpy as np
 import pytest
 
-from mission.fuzzy import FuzzyConfig, FuzzyModel, build_table, mamdani_exact
+from mission.fuzzy import FuzzyModel, build_table, mamdani_exact
+from mission.fuzzy_config import FuzzyConfig
 from models.errors import InputError
 
 
