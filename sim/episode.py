@@ -544,7 +544,9 @@ def _log_tau(rec: Recorder, t: float, name: str, lmap: Any, tau: np.ndarray, z: 
     """
     from foxglove.messages import Grid, PackedElementField, PackedElementFieldNumericType, Pose, Vector2
 
-    from sim.recorder import _quat, _stamp, _vec3
+    from sim.foxglove_msgs import quat as _quat
+    from sim.foxglove_msgs import stamp as _stamp
+    from sim.foxglove_msgs import vec3 as _vec3
 
     x0, y0 = lmap.origin_xy
     data = np.ascontiguousarray(tau, dtype="<f4")
@@ -570,7 +572,9 @@ def _log_blocked(rec: Recorder, grid: Any) -> None:
     """Log /grid/blocked: the occupancy grid (1 = blocked for UGVs) as a foxglove Grid."""
     from foxglove.messages import Grid, PackedElementField, PackedElementFieldNumericType, Pose, Vector2
 
-    from sim.recorder import _quat, _stamp, _vec3
+    from sim.foxglove_msgs import quat as _quat
+    from sim.foxglove_msgs import stamp as _stamp
+    from sim.foxglove_msgs import vec3 as _vec3
 
     data = np.ascontiguousarray(grid.blocked.astype(np.uint8) * 255)
     cols = data.shape[1]

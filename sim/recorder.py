@@ -33,9 +33,8 @@ block for any reason (KeyboardInterrupt included) finalises the file with its su
 
 from __future__ import annotations
 
-import io
 import json
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,60 +42,27 @@ from typing import Any
 import numpy as np
 
 from models.errors import InputError, RunError
+from sim.foxglove_msgs import (
+    DONE_COLOUR,
+    FAILED_COLOUR,
+    IMU_SCHEMA,
+    KIND_COLOURS,
+    ROBOT_BOX_M,
+    ROBOT_COLOURS,
+    STATE_ALPHA,
+    WORLD_FRAME,
+    TaskState,
+    Vector,
+    color_msg,
+    encode_jpeg,
+    point3,
+    quat,
+    sim_ns,
+    stamp,
+    vec3,
+)
 
-Vector = Sequence[float] | np.ndarray
-"""A small float vector (a position, a quaternion) as a sequence or an array."""
-
-#: Foxglove colours (r, g, b, a in 0..1) of task kinds and states; documented in docs/outputs.md.
-KIND_COLOURS: dict[str, tuple[float, float, float]] = {
-    "uav": (0.20, 0.55, 1.00),
-    "ugv": (1.00, 0.55, 0.10),
-    "any": (0.70, 0.30, 0.90),
-}
-STATE_ALPHA: dict[str, float] = {"pending": 0.35, "assigned": 0.8, "done": 0.9, "failed": 0.6}
-DONE_COLOUR = (0.15, 0.85, 0.25)
-FAILED_COLOUR = (0.45, 0.45, 0.45)
-ROBOT_COLOURS: dict[str, tuple[float, float, float]] = {
-    "ugv": (0.95, 0.75, 0.10),
-    "uav": (0.10, 0.80, 0.95),
-}
-#: Box drawn at each robot's frame on /robots (metres: length, width, height).
-ROBOT_BOX_M: dict[str, tuple[float, float, float]] = {
-    "ugv": (0.51, 0.43, 0.25),
-    "uav": (0.6, 0.6, 0.12),
-}
-
-WORLD_FRAME = "world"
 LOG_LEVELS = ("debug", "info", "warning", "error", "fatal")
-
-#: JSON schema of /imu/<agent>. Foxglove has no IMU schema; the field names follow ROS
-#: sensor_msgs/Imu so Foxglove's Plot panel reads them (``/imu/ugv1.linear_acceleration.z``) and
-#: ROS users recognise them.
-IMU_SCHEMA: dict[str, Any] = {
-    "title": "mps.Imu",
-    "type": "object",
-    "description": "Body-frame IMU sample: accelerometer (m/s^2, gravity included), gyro (rad/s), "
-    "orientation of the body in the world frame (unit quaternion).",
-    "properties": {
-        "timestamp": {
-            "type": "object",
-            "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
-        },
-        "frame_id": {"type": "string"},
-        "linear_acceleration": {"$ref": "#/$defs/vector3"},
-        "angular_velocity": {"$ref": "#/$defs/vector3"},
-        "orientation": {
-            "type": "object",
-            "properties": {k: {"type": "number"} for k in ("x", "y", "z", "w")},
-        },
-    },
-    "$defs": {
-        "vector3": {
-            "type": "object",
-            "properties": {k: {"type": "number"} for k in ("x", "y", "z")},
-        }
-    },
-}
 
 
 @dataclass(frozen=True)
@@ -127,40 +93,6 @@ class RecorderConfig:
             raise InputError(f"expected 'zstd', 'lz4' or None, got {self.compression!r}", field="compression")
         if not 1 <= self.jpeg_quality <= 95:
             raise InputError(f"expected 1..95, got {self.jpeg_quality!r}", field="jpeg_quality")
-
-
-@dataclass(frozen=True)
-class TaskState:
-    """A task marker on /tasks: position in metres (z = ground height), state for the colour.
-
-    ``state`` is one of ``pending``, ``assigned``, ``done``, ``failed``; ``agent`` the assignee, if
-    any.
-    """
-
-    name: str
-    kind: str
-    x: float
-    y: float
-    z: float
-    radius: float
-    state: str = "pending"
-    agent: str | None = None
-
-
-def sim_ns(t_s: float) -> int:
-    """Convert sim seconds to integer nanoseconds (the MCAP log time); refuse negative or NaN."""
-    if not (t_s >= 0.0):
-        raise RunError(f"sim time must be a finite number of seconds >= 0, got {t_s!r}")
-    return round(t_s * 1e9)
-
-
-def encode_jpeg(rgb: np.ndarray, quality: int = 80) -> bytes:
-    """JPEG bytes of an (H, W, 3) uint8 image."""
-    from PIL import Image
-
-    buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8)).save(buf, format="JPEG", quality=quality)
-    return buf.getvalue()
 
 
 class Recorder:
@@ -285,16 +217,16 @@ class Recorder:
         """Log /tf: FrameTransforms ``world -> name`` for every robot; quat is (w, x, y, z)."""
         from foxglove.messages import FrameTransform, FrameTransforms
 
-        stamp = _stamp(t_s)
+        now = stamp(t_s)
         msgs = [
             FrameTransform(
-                timestamp=stamp,
+                timestamp=now,
                 parent_frame_id=WORLD_FRAME,
                 child_frame_id=name,
-                translation=_vec3(pos),
-                rotation=_quat(quat),
+                translation=vec3(pos),
+                rotation=quat(wxyz),
             )
-            for name, (pos, quat) in poses.items()
+            for name, (pos, wxyz) in poses.items()
         ]
         self.log_message("/tf", t_s, FrameTransforms(transforms=msgs))
         if self._live is not None:
@@ -325,7 +257,7 @@ class Recorder:
         from foxglove.messages import CompressedImage
 
         data = image if isinstance(image, bytes) else encode_jpeg(image, self.config.jpeg_quality)
-        msg = CompressedImage(timestamp=_stamp(t_s), frame_id=f"camera_{view}", data=data, format="jpeg")
+        msg = CompressedImage(timestamp=stamp(t_s), frame_id=f"camera_{view}", data=data, format="jpeg")
         self.log_message(f"/camera/{view}", t_s, msg)
 
     def log(self, t_s: float, message: str, *, level: str = "info", name: str = "mps") -> None:
@@ -342,7 +274,7 @@ class Recorder:
         if level not in levels:
             raise RunError(f"log level {level!r} is not one of {list(LOG_LEVELS)}")
         self.log_message(
-            "/log", t_s, Log(timestamp=_stamp(t_s), level=levels[level], message=message, name=name)
+            "/log", t_s, Log(timestamp=stamp(t_s), level=levels[level], message=message, name=name)
         )
 
     def log_robots(self, t_s: float, kinds: Mapping[str, str]) -> None:
@@ -354,27 +286,27 @@ class Recorder:
             size = ROBOT_BOX_M.get(kind, (0.5, 0.5, 0.5))
             ents.append(
                 SceneEntity(
-                    timestamp=_stamp(t_s),
+                    timestamp=stamp(t_s),
                     frame_id=name,
                     id=f"robot/{name}",
                     frame_locked=True,
                     cubes=[
                         CubePrimitive(
-                            pose=Pose(position=_vec3((0, 0, 0)), orientation=_quat((1, 0, 0, 0))),
-                            size=_vec3(size),
-                            color=_colour(ROBOT_COLOURS.get(kind, (1, 1, 1)), 1.0),
+                            pose=Pose(position=vec3((0, 0, 0)), orientation=quat((1, 0, 0, 0))),
+                            size=vec3(size),
+                            color=color_msg(ROBOT_COLOURS.get(kind, (1, 1, 1)), 1.0),
                         )
                     ],
                     texts=[
                         TextPrimitive(
                             pose=Pose(
-                                position=_vec3((0, 0, size[2] + 0.4)),
-                                orientation=_quat((1, 0, 0, 0)),
+                                position=vec3((0, 0, size[2] + 0.4)),
+                                orientation=quat((1, 0, 0, 0)),
                             ),
                             billboard=True,
                             font_size=14.0,
                             scale_invariant=True,
-                            color=_colour((1, 1, 1), 1.0),
+                            color=color_msg((1, 1, 1), 1.0),
                             text=name,
                         )
                     ],
@@ -418,13 +350,13 @@ class Recorder:
         if colours is not None:
             cols = [Color(r=r, g=g, b=b, a=a) for r, g, b, a in np.asarray(colours, float).tolist()]
         prim = TriangleListPrimitive(
-            pose=Pose(position=_vec3((0, 0, 0)), orientation=_quat((1, 0, 0, 0))),
+            pose=Pose(position=vec3((0, 0, 0)), orientation=quat((1, 0, 0, 0))),
             points=points,
-            color=_colour(colour[:3], colour[3]),
+            color=color_msg(colour[:3], colour[3]),
             colors=cols,
             indices=f.reshape(-1).tolist(),
         )
-        ent = SceneEntity(timestamp=_stamp(t_s), frame_id=WORLD_FRAME, id=entity_id, triangles=[prim])
+        ent = SceneEntity(timestamp=stamp(t_s), frame_id=WORLD_FRAME, id=entity_id, triangles=[prim])
         self.log_message(topic, t_s, SceneUpdate(entities=[ent]))
 
     def log_terrain(self, t_s: float, terrain: Any, *, stride: int | None = None) -> None:
@@ -466,31 +398,31 @@ class Recorder:
             label = f"{tk.name} ({tk.kind}, {tk.state}{', ' + tk.agent if tk.agent else ''})"
             ents.append(
                 SceneEntity(
-                    timestamp=_stamp(t_s),
+                    timestamp=stamp(t_s),
                     frame_id=WORLD_FRAME,
                     id=f"task/{tk.name}",
                     cylinders=[
                         CylinderPrimitive(
                             pose=Pose(
-                                position=_vec3((tk.x, tk.y, tk.z + 0.05)),
-                                orientation=_quat((1, 0, 0, 0)),
+                                position=vec3((tk.x, tk.y, tk.z + 0.05)),
+                                orientation=quat((1, 0, 0, 0)),
                             ),
-                            size=_vec3((2 * tk.radius, 2 * tk.radius, 0.1)),
+                            size=vec3((2 * tk.radius, 2 * tk.radius, 0.1)),
                             bottom_scale=1.0,
                             top_scale=1.0,
-                            color=_colour(rgb, STATE_ALPHA[tk.state]),
+                            color=color_msg(rgb, STATE_ALPHA[tk.state]),
                         )
                     ],
                     texts=[
                         TextPrimitive(
                             pose=Pose(
-                                position=_vec3((tk.x, tk.y, tk.z + 1.0)),
-                                orientation=_quat((1, 0, 0, 0)),
+                                position=vec3((tk.x, tk.y, tk.z + 1.0)),
+                                orientation=quat((1, 0, 0, 0)),
                             ),
                             billboard=True,
                             font_size=12.0,
                             scale_invariant=True,
-                            color=_colour(rgb, 1.0),
+                            color=color_msg(rgb, 1.0),
                             text=label,
                         )
                     ],
@@ -523,13 +455,13 @@ class Recorder:
         rgb = colour or ((0.1, 0.9, 0.9) if planned else (1.0, 1.0, 1.0))
         line = LinePrimitive(
             type=LinePrimitiveLineType.LineStrip,
-            pose=Pose(position=_vec3((0, 0, 0)), orientation=_quat((1, 0, 0, 0))),
+            pose=Pose(position=vec3((0, 0, 0)), orientation=quat((1, 0, 0, 0))),
             thickness=0.15 if planned else 0.08,
             scale_invariant=False,
-            points=[_point3(p) for p in pts.tolist()],
-            color=_colour(rgb, 1.0),
+            points=[point3(p) for p in pts.tolist()],
+            color=color_msg(rgb, 1.0),
         )
-        ent = SceneEntity(timestamp=_stamp(t_s), frame_id=WORLD_FRAME, id=topic.strip("/"), lines=[line])
+        ent = SceneEntity(timestamp=stamp(t_s), frame_id=WORLD_FRAME, id=topic.strip("/"), lines=[line])
         self.log_message(topic, t_s, SceneUpdate(entities=[ent]))
 
     def log_point_cloud(self, t_s: float, agent: str, scan: Any) -> None:
@@ -545,46 +477,11 @@ class Recorder:
             raise RunError(f"point cloud of {agent}: expected finite (N, 3) metres, got shape {pts.shape}")
         f32 = PackedElementFieldNumericType.Float32
         msg = PointCloud(
-            timestamp=_stamp(t_s),
+            timestamp=stamp(t_s),
             frame_id=WORLD_FRAME,
-            pose=Pose(position=_vec3((0, 0, 0)), orientation=_quat((1, 0, 0, 0))),
+            pose=Pose(position=vec3((0, 0, 0)), orientation=quat((1, 0, 0, 0))),
             point_stride=12,
             fields=[PackedElementField(name=k, offset=4 * i, type=f32) for i, k in enumerate("xyz")],
             data=np.ascontiguousarray(pts, dtype="<f4").tobytes(),
         )
         self.log_message(f"/lidar/{agent}", t_s, msg)
-
-
-def _stamp(t_s: float) -> Any:
-    from foxglove.messages import Timestamp
-
-    ns = sim_ns(t_s)
-    return Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
-
-
-def _vec3(v: Vector) -> Any:
-    from foxglove.messages import Vector3
-
-    x, y, z = (float(a) for a in v)
-    return Vector3(x=x, y=y, z=z)
-
-
-def _point3(v: Vector) -> Any:
-    from foxglove.messages import Point3
-
-    x, y, z = (float(a) for a in v)
-    return Point3(x=x, y=y, z=z)
-
-
-def _quat(wxyz: Vector) -> Any:
-    from foxglove.messages import Quaternion
-
-    w, x, y, z = (float(a) for a in wxyz)
-    return Quaternion(x=x, y=y, z=z, w=w)
-
-
-def _colour(rgb: Sequence[float], a: float) -> Any:
-    from foxglove.messages import Color
-
-    r, g, b = (float(c) for c in rgb[:3])
-    return Color(r=r, g=g, b=b, a=float(a))

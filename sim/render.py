@@ -13,6 +13,8 @@ API::
                               caption=f"t = {world.time_s:5.1f} s")
             vid.append(frame)
 
+The MP4 writer and the frame captions are :mod:`sim.video_writer`.
+
 ``MUJOCO_GL`` must be set before mujoco is first imported: ``scripts/mps.py`` sets ``egl`` (Mesa's
 llvmpipe renders it on a CPU); ``MUJOCO_GL=osmesa`` is the alternative (needs ``libosmesa6``, which
 scripts/setup.sh installs). Importing this module sets ``MUJOCO_GL=egl`` when it is unset and
@@ -30,21 +32,17 @@ route lines to the rendered scene; they are drawn only into the frame, never int
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from models.errors import InputError, RunError
-
-if TYPE_CHECKING:
-    from imageio.core.format import Format
+from sim.video_writer import label_into
 
 if "mujoco" not in sys.modules:
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -417,23 +415,14 @@ class OffscreenRenderer:
         caption: str = "",
     ) -> np.ndarray:
         """Render (H, 2W, 3) uint8: overview (left, beacons) and follow view (right), captioned."""
-        left = _label_into(self.overview(data, overlay), f"overview  {caption}".strip())
+        left = label_into(self.overview(data, overlay), f"overview  {caption}".strip())
         if follow is not None:
             lines_only = Overlay(lines=overlay.lines) if overlay is not None else None
-            right = _label_into(self.follow(data, follow, lines_only), f"follow {follow.label}".strip())
+            right = label_into(self.follow(data, follow, lines_only), f"follow {follow.label}".strip())
         else:
             right = np.zeros_like(left)
         self.frames += 1
         return np.concatenate([left, right], axis=1)
-
-
-@functools.lru_cache(maxsize=1)
-def _label_font() -> Any:
-    """PIL's bitmap font: a few times cheaper per caption than its default FreeType font."""
-    from PIL import ImageFont
-
-    loader = getattr(ImageFont, "load_default_imagefont", None)
-    return loader() if loader is not None else ImageFont.load_default()
 
 
 def _opaque(rgba: Sequence[float]) -> np.ndarray:
@@ -445,33 +434,6 @@ def _opaque(rgba: Sequence[float]) -> np.ndarray:
     out = np.asarray(rgba, np.float32).copy()
     out[3] = 1.0
     return out
-
-
-def label(image: np.ndarray, text: str) -> np.ndarray:
-    """Return ``image`` with ``text`` in a dark box at its top-left corner (PIL's built-in font).
-
-    Only the strip under the box is handed to PIL, so a label costs little next to a frame.
-    """
-    if not text:
-        return image
-    return _label_into(image.copy(), text)
-
-
-def _label_into(image: np.ndarray, text: str) -> np.ndarray:
-    """Draw the label of :func:`label` into ``image`` itself (a frame buffer of ours); return it."""
-    if not text:
-        return image
-    from PIL import Image, ImageDraw
-
-    strip_h = min(image.shape[0], 28)
-    im = Image.fromarray(np.ascontiguousarray(image[:strip_h]))
-    draw = ImageDraw.Draw(im)
-    font = _label_font()
-    box = draw.textbbox((8, 6), text, font=font)
-    draw.rectangle((box[0] - 4, box[1] - 3, box[2] + 4, box[3] + 3), fill=(0, 0, 0))
-    draw.text((8, 6), text, fill=(255, 255, 255), font=font)
-    image[:strip_h] = np.asarray(im)
-    return image
 
 
 def simplify_polyline(points: np.ndarray, tolerance_m: float) -> np.ndarray:
@@ -501,54 +463,3 @@ def simplify_polyline(points: np.ndarray, tolerance_m: float) -> np.ndarray:
             keep[i + 1 + k] = True
             stack += [(i, i + 1 + k), (i + 1 + k, j)]
     return p[keep]
-
-
-class VideoWriter:
-    """H.264 MP4 (libx264, yuv420p: plays in browsers and stock players) via imageio-ffmpeg.
-
-    ``quality`` 1..10 (imageio's scale; 6 = x264 CRF 20), ``preset`` x264's speed preset.
-    """
-
-    def __init__(self, path: str | Path, fps: float, *, quality: int = 6, preset: str = "ultrafast") -> None:
-        import imageio.v2 as imageio
-
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.fps = float(fps)
-        self.frames = 0
-        try:
-            self._writer: Format.Writer | None = imageio.get_writer(
-                self.path,
-                format="FFMPEG",
-                mode="I",
-                fps=self.fps,
-                codec="libx264",
-                pixelformat="yuv420p",
-                quality=quality,
-                macro_block_size=16,
-                ffmpeg_log_level="error",
-                # x264's ultrafast preset: a fraction of the encoder CPU of the default (medium) for
-                # a larger file (about 3x) at the same quality (docs/run.md, "Speed")
-                output_params=["-preset", preset],
-            )
-        except Exception as exc:  # imageio raises plain RuntimeError/OSError when ffmpeg is missing
-            raise RunError(f"{self.path}: cannot start the MP4 writer ({exc})") from None
-
-    def __enter__(self) -> VideoWriter:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    def append(self, frame: np.ndarray) -> None:
-        """Add one (H, W, 3) uint8 frame; every frame must have the same size."""
-        if self._writer is None:
-            raise RunError(f"{self.path}: a frame appended after close()")
-        self._writer.append_data(np.ascontiguousarray(frame))
-        self.frames += 1
-
-    def close(self) -> None:
-        """Finish the file (writes the moov atom: an unclosed MP4 does not play)."""
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None

@@ -78,7 +78,8 @@ class FrameJob:
         import mujoco
 
         model = render_model(source) if hasattr(source, "mjcf_root") else source
-        from sim.render import OffscreenRenderer, VideoWriter
+        from sim.render import OffscreenRenderer
+        from sim.video_writer import VideoWriter
 
         self._mj = mujoco
         self.model = model
@@ -99,7 +100,7 @@ class FrameJob:
 
     def render(self, req: FrameRequest) -> list[tuple[float, str, bytes]]:
         """Draw and append one frame; return the (t, view, JPEG) images owed to /camera."""
-        from sim.recorder import encode_jpeg
+        from sim.foxglove_msgs import encode_jpeg
 
         t0 = time.perf_counter()
         mj = self._mj

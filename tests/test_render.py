@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from models.errors import InputError
-from sim.render import FollowTarget, FrameClock, Overlay, RenderConfig, VideoWriter, label
+from sim.render import FollowTarget, FrameClock, Overlay, RenderConfig
+from sim.video_writer import VideoWriter, label
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -197,8 +197,8 @@ def test_a_killed_run_leaves_no_earlier_runs_outputs_and_report_refuses_it(tmp_p
 def test_an_mp4_without_index_is_refused(tmp_path):
     import numpy as np
 
-    from sim.render import VideoWriter
     from sim.run_common import mp4_has_index
+    from sim.video_writer import VideoWriter
 
     path = tmp_path / "v.mp4"
     with VideoWriter(path, 10.0) as writer:
