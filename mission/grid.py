@@ -234,28 +234,14 @@ class Grid:
 # Slope
 
 
-def max_neighbour_slope_deg(height: np.ndarray, cell_size: float) -> np.ndarray:
-    """Per cell, the steepest slope (degrees) to any of its 8 neighbours.
-
-    Eq. 3.2 of the thesis with the true distance to each neighbour (DESIGN.md): ``atan(|dz| / d)``
-    with ``d = cell_size`` for N/E/S/W and ``cell_size * sqrt 2`` for diagonals. Neighbours off the
-    grid are skipped. Heights in metres.
-    """
-    h = np.asarray(height, dtype=np.float64)
-    rows, cols = h.shape
-    out = np.zeros((rows, cols))
-    for dr, dc in NEIGHBOURS:
-        dist = cell_size * (math.sqrt(2.0) if dr and dc else 1.0)
-        r0, r1 = max(0, -dr), rows - max(0, dr)
-        c0, c1 = max(0, -dc), cols - max(0, dc)
-        dz = np.abs(h[r0 + dr : r1 + dr, c0 + dc : c1 + dc] - h[r0:r1, c0:c1])
-        np.maximum(out[r0:r1, c0:c1], np.degrees(np.arctan(dz / dist)), out=out[r0:r1, c0:c1])
-    return out
-
-
 def slope_blocked(terrain: Terrain, max_slope_deg: float) -> np.ndarray:
-    """Cells whose steepest neighbour slope exceeds ``max_slope_deg`` (strictly)."""
-    return max_neighbour_slope_deg(terrain.height, terrain.cell_size) > max_slope_deg
+    """Cells whose steepest neighbour slope exceeds ``max_slope_deg`` (strictly).
+
+    The slope is eq. 3.2, :func:`mission.features.slope_map_deg` (the one tau reads too).
+    """
+    from mission.features import slope_map_deg  # features imports NEIGHBOURS from this module
+
+    return slope_map_deg(terrain.height, terrain.cell_size) > max_slope_deg
 
 
 # --------------------------------------------------------------------------------------------------

@@ -62,11 +62,12 @@ def check_starts(scenario: Scenario, terrain: Terrain) -> None:
     :func:`mission.grid.check_placements`; a UGV start on a cell steeper than
     ``START_SLOPE_LIMIT_DEG`` (steepest neighbour slope) would put the chassis inside the ground.
     """
-    from mission.grid import build_grid, check_placements, max_neighbour_slope_deg
+    from mission.features import slope_map_deg
+    from mission.grid import build_grid, check_placements
 
     grid = build_grid(scenario, terrain, np.random.default_rng(scenario.seed))
     check_placements(scenario, grid)
-    slope = max_neighbour_slope_deg(terrain.height, terrain.cell_size)
+    slope = slope_map_deg(terrain.height, terrain.cell_size)
     for a in scenario.agents:
         if a.kind != "ugv":
             continue

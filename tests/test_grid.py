@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
+from mission.features import slope_map_deg
 from mission.grid import (
     Grid,
     build_grid,
     cell_of,
     center_of,
     check_placements,
-    max_neighbour_slope_deg,
     segment_free,
 )
 from mission.maps import STYLES, make_map, random_rects, rects_to_blocked
@@ -99,12 +99,12 @@ def test_slope_uses_true_neighbour_distance():
     xs = (np.arange(12) + 0.5) * cell
     for deg in (10.0, 30.0):
         h = np.tile(xs * math.tan(math.radians(deg)), (8, 1))  # a plane rising to the east
-        s = max_neighbour_slope_deg(h, cell)
+        s = slope_map_deg(h, cell)
         assert np.allclose(s, deg)  # E/W neighbours are steepest; diagonals are sqrt 2 farther
     # a single step: the diagonal neighbour sees atan(dz / (cell sqrt 2))
     h = np.zeros((3, 3))
     h[2, 2] = 1.0
-    s = max_neighbour_slope_deg(h, 1.0)
+    s = slope_map_deg(h, 1.0)
     assert math.isclose(s[1, 1], math.degrees(math.atan(1 / math.sqrt(2))))
     assert math.isclose(s[2, 1], 45.0)
 
