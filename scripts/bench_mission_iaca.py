@@ -28,6 +28,7 @@ from mission.comm import make_comm_graph  # noqa: E402
 from mission.greedy import run_greedy  # noqa: E402
 from mission.iaca import run_iaca  # noqa: E402
 from mission.optimum import optimum_exhaustive, optimum_milp  # noqa: E402
+from mission.random_teams import random_team  # noqa: E402
 
 SIZES = ((4, 6), (10, 30), (50, 200))
 TILE_M = 100.0
@@ -37,17 +38,17 @@ DISCOUNT = 0.97
 def make_instance(n_agents: int, n_tasks: int, seed: int):
     """Return a seeded mixed team on a 100 m tile with capacity matching the task count."""
     rng = np.random.default_rng(seed)
-    limit = max(1, -(-n_tasks // n_agents))
-    agents = [
-        BidAgent(i, f"a{i}", "uav" if i % 2 else "ugv", tuple(rng.uniform(0, TILE_M, 2)), 1.0, limit)
-        for i in range(n_agents)
-    ]
-    kinds = ("uav", "ugv", "any")
-    tasks = [
-        BidTask(j, f"t{j}", kinds[j % 3], tuple(rng.uniform(0, TILE_M, 2)), float(rng.uniform(50, 150)))
-        for j in range(n_tasks)
-    ]
-    return agents, tasks, make_comm_graph("random", n_agents, rng=rng), rng
+    agents, tasks, graph = random_team(
+        rng,
+        agents=n_agents,
+        tasks=n_tasks,
+        tile_m=TILE_M,
+        kinds="cycle",
+        bundle_limit="fit",
+        profit=(50.0, 150.0),
+        topology="random",
+    )
+    return agents, tasks, graph, rng
 
 
 def _timed(fn, repeats: int):

@@ -16,9 +16,10 @@ from mission.bids import (
     euclidean,
     team_from_scenario,
 )
-from mission.comm import TOPOLOGIES, make_comm_graph
+from mission.comm import make_comm_graph
 from mission.greedy import run_greedy
 from mission.iaca import run_iaca
+from mission.random_teams import random_team
 from mission.scenario import parse_scenario
 from models.errors import InputError, PlanningError
 
@@ -27,30 +28,10 @@ N_INSTANCES = 300
 
 def random_instance(seed: int, max_agents: int = 6, max_tasks: int = 14, same_speed: bool = True):
     rng = np.random.default_rng(seed)
-    m, t = int(rng.integers(1, max_agents + 1)), int(rng.integers(0, max_tasks + 1))
-    agents = [
-        BidAgent(
-            i,
-            f"a{i}",
-            str(rng.choice(["uav", "ugv"])),
-            tuple(rng.uniform(0, 60, 2)),
-            1.0 if same_speed else float(rng.uniform(0.5, 3.0)),
-            int(rng.integers(1, 5)),
-        )
-        for i in range(m)
-    ]
-    tasks = [
-        BidTask(
-            j,
-            f"t{j}",
-            str(rng.choice(["uav", "ugv", "any"])),
-            tuple(rng.uniform(0, 60, 2)),
-            float(rng.uniform(20, 200)),
-        )
-        for j in range(t)
-    ]
-    topology = str(rng.choice(sorted(set(TOPOLOGIES) - {"explicit"})))
-    graph = make_comm_graph(topology, m, rng=rng)
+    speed = 1.0 if same_speed else (0.5, 3.0)
+    agents, tasks, graph = random_team(
+        rng, agents=(1, max_agents), tasks=(0, max_tasks), tile_m=60.0, speed=speed
+    )
     return agents, tasks, graph, rng
 
 

@@ -6,38 +6,19 @@ import numpy as np
 import pytest
 
 from mission.bids import BidAgent, BidTask, can_take, euclidean
-from mission.comm import TOPOLOGIES, make_comm_graph
+from mission.comm import make_comm_graph
 from mission.greedy import run_greedy
 from mission.iaca import Attack, run_iaca
+from mission.random_teams import random_team
 from models.errors import InputError, PlanningError
 
 
 def random_instance(seed: int, min_agents: int = 2, max_agents: int = 6, max_tasks: int = 14):
     rng = np.random.default_rng(1000 + seed)
-    m, t = int(rng.integers(min_agents, max_agents + 1)), int(rng.integers(1, max_tasks + 1))
-    agents = [
-        BidAgent(
-            i,
-            f"a{i}",
-            str(rng.choice(["uav", "ugv"])),
-            tuple(rng.uniform(0, 60, 2)),
-            1.0,
-            int(rng.integers(1, 5)),
-        )
-        for i in range(m)
-    ]
-    tasks = [
-        BidTask(
-            j,
-            f"t{j}",
-            str(rng.choice(["uav", "ugv", "any"])),
-            tuple(rng.uniform(0, 60, 2)),
-            float(rng.uniform(20, 200)),
-        )
-        for j in range(t)
-    ]
-    topology = str(rng.choice(sorted(set(TOPOLOGIES) - {"explicit"})))
-    return agents, tasks, make_comm_graph(topology, m, rng=rng), rng
+    agents, tasks, graph = random_team(
+        rng, agents=(min_agents, max_agents), tasks=(1, max_tasks), tile_m=60.0
+    )
+    return agents, tasks, graph, rng
 
 
 def valid(agents, tasks, res, dropped=()):

@@ -9,34 +9,22 @@ from mission.bids import BidAgent, BidTask, bundle_score, can_take, euclidean
 from mission.comm import make_comm_graph
 from mission.iaca import run_iaca
 from mission.optimum import optimum_exhaustive, optimum_milp
+from mission.random_teams import random_team
 from models.errors import InputError
 
 
 def small_instance(seed: int):
     rng = np.random.default_rng(5000 + seed)
-    m, t = int(rng.integers(1, 5)), int(rng.integers(1, 7))
-    agents = [
-        BidAgent(
-            i,
-            f"a{i}",
-            str(rng.choice(["uav", "ugv"])),
-            tuple(rng.uniform(0, 40, 2)),
-            float(rng.choice([1.0, 1.0, 2.0])),
-            int(rng.integers(1, 4)),
-        )
-        for i in range(m)
-    ]
-    tasks = [
-        BidTask(
-            j,
-            f"t{j}",
-            str(rng.choice(["uav", "ugv", "any"])),
-            tuple(rng.uniform(0, 40, 2)),
-            float(rng.uniform(20, 200)),
-        )
-        for j in range(t)
-    ]
-    return agents, tasks, make_comm_graph("random", m, rng=rng), rng
+    agents, tasks, graph = random_team(
+        rng,
+        agents=(1, 4),
+        tasks=(1, 6),
+        tile_m=40.0,
+        speed=[1.0, 1.0, 2.0],
+        bundle_limit=(1, 3),
+        topology="random",
+    )
+    return agents, tasks, graph, rng
 
 
 def feasible_score(agents, tasks, bundles, per_second):
