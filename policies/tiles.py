@@ -1,12 +1,12 @@
 """Terrain tiles for the RL environments: the train/evaluation split BY FILE and the per-tile tau cache.
 
-Split (documented in docs/rl.md): with the shared data folder present (``<repo>/../shared/data/dem`` or
-``$MPS_SHARED_DATA/dem``) the *train* tiles are the 1 m LiDAR DEMs ``tahoe_lidar_bareearth.tif``,
-``demsd2011.tif`` and ``gabilan.bil``; the *eval* tile is ``pypi_lidar/dem.tif``, which is byte for byte
-the project's built-in DEM. Without the shared folder the train set is seeded procedural terrain only and
-the eval set is the built-in DEM, so evaluation is always on terrain never trained on. Procedural terrain
-(``models.terrain.procedural``, drawn per episode from the env's generator) is mixed into training in both
-cases.
+Split (documented in docs/rl.md): with the shared data folder named by ``$MPS_SHARED_DATA``
+(:mod:`models.data_paths`; its ``dem`` folder present) the *train* tiles are the 1 m LiDAR DEMs
+``tahoe_lidar_bareearth.tif``, ``demsd2011.tif`` and ``gabilan.bil``; the *eval* tile is
+``pypi_lidar/dem.tif``, which is byte for byte the project's built-in DEM. Without the shared folder the
+train set is seeded procedural terrain only and the eval set is the built-in DEM, so evaluation is always
+on terrain never trained on. Procedural terrain (``models.terrain.procedural``, drawn per episode from
+the env's generator) is mixed into training in both cases.
 
 Every tile is loaded once per process on 1 m cells (``CELL_SIZE_M``) and its slope, roughness and tau
 computed once on the whole tile (:func:`terrain_tau`, the ONE place the tau source is chosen); episodes
@@ -16,12 +16,12 @@ crop both arrays, so crops have no edge effects of their own.
 from __future__ import annotations
 
 import functools
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from models.data_paths import shared_data_dir
 from models.errors import InputError
 
 #: Cell size of every RL grid, metres (the DEM tiles are 1 m LiDAR products).
@@ -88,14 +88,6 @@ def tau_model_id() -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
-def shared_dem_dir() -> Path | None:
-    """The shared DEM folder (``$MPS_SHARED_DATA/dem`` or ``<repo>/../shared/data/dem``), or None."""
-    env = os.environ.get("MPS_SHARED_DATA")
-    root = Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
-    d = root / "dem"
-    return d if d.is_dir() else None
-
-
 @functools.lru_cache(maxsize=16)
 def load_tile(source: str) -> Tile:
     """Load one DEM path (or ``builtin``) on 1 m cells and compute its tau, cached per process."""
@@ -120,7 +112,7 @@ def load_tile(source: str) -> Tile:
 
 def split_sources(split: str) -> tuple[str, ...]:
     """The DEM sources of a split (``train``/``eval``); the train split may be empty (procedural only)."""
-    d = shared_dem_dir()
+    d = shared_data_dir("dem")
     if split == "train":
         return tuple(str(d / f) for f in TRAIN_FILES) if d is not None else ()
     if split == "eval":

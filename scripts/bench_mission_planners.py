@@ -21,11 +21,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import time
 from pathlib import Path
 
 import numpy as np
+
+from models.data_paths import shared_data_root
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -40,7 +41,7 @@ TABLE_2_1 = {
     "rrtstar": {"empty": 0.0099, "simple": 0.0241, "complex": 0.0544},
     "prm": {"empty": 0.1751, "simple": 0.1895, "complex": 0.1995},
 }
-SHARED = Path(os.environ.get("MPS_SHARED_DATA", REPO.parent / "shared" / "data"))
+SHARED = shared_data_root(REPO.parent / "shared" / "data")
 
 
 def _stats(values) -> dict:

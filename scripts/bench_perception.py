@@ -21,8 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from models.data_paths import shared_data_root
+
 REPO = Path(__file__).resolve().parents[1]
-DEM = REPO.parent / "shared" / "data" / "dem" / "opentopography_RGR-pdal-topo" / "demsd2011.tif"
+SHARED = shared_data_root(REPO.parent / "shared" / "data")
+DEM = SHARED / "dem" / "opentopography_RGR-pdal-topo" / "demsd2011.tif"
 
 
 def bench_fuzzy(ref_grid: int = 40, map_size: int = 1024, seed: int = 0) -> dict:

@@ -30,7 +30,6 @@ import csv
 import functools
 import json
 import math
-import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -38,8 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
+from models.data_paths import shared_data_root
+
 REPO = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("MPS_SHARED_DATA", REPO.parent / "shared" / "data"))
+SHARED = shared_data_root(REPO.parent / "shared" / "data")
 
 #: The real tiles used (name -> path under the DEM folder, cell size in metres).
 TILES: dict[str, tuple[str, float]] = {

@@ -53,6 +53,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _name_checkout_data() -> None:
+    """Name a checkout's ``../shared/data`` in ``$MPS_SHARED_DATA`` unless set (models.data_paths).
+
+    The library reads the shared data folder only where the environment names it; the CLI, run from
+    a checkout, names the one beside it.
+    """
+    from pathlib import Path
+
+    from models.data_paths import ENV_VAR
+
+    beside = Path(scripts.__file__).resolve().parents[1].parent / "shared" / "data"
+    if beside.is_dir():
+        os.environ.setdefault(ENV_VAR, str(beside))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``mps`` with ``argv`` (default: sys.argv[1:]) and return the exit status.
 
@@ -61,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     interpreter teardown changes nothing; in-process callers get their own handlers back.
     """
     os.environ.setdefault("MUJOCO_GL", "egl")  # must precede any mujoco import
+    _name_checkout_data()
     from models.signals import interrupts, settle
 
     words = list(sys.argv[1:] if argv is None else argv)

@@ -25,8 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
+from models.data_paths import shared_data_root
+
 REPO = Path(__file__).resolve().parents[1]
-DEM_DIR = REPO.parent / "shared" / "data" / "dem"
+DEM_DIR = shared_data_root(REPO.parent / "shared" / "data") / "dem"
 RASTER_SUFFIXES = (".tif", ".tiff", ".bil", ".npy", ".npz")
 
 

@@ -8,10 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from models.data_paths import ENV_VAR, shared_data_root
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_DATA = Path(os.environ.get("MPS_SHARED_DATA", REPO.parent / "shared" / "data"))
+SHARED_DATA = shared_data_root(REPO.parent / "shared" / "data")
+if SHARED_DATA.is_dir():  # the library reads the shared data only where the environment names it
+    os.environ.setdefault(ENV_VAR, str(SHARED_DATA))
 
 
 @pytest.fixture

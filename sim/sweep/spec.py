@@ -198,9 +198,6 @@ def builtin_base() -> Path:
     ref = resources.files("mission").joinpath("scenarios", "default.toml")
     path = Path(str(ref))
     if not path.is_file():
-        fallback = Path(__file__).resolve().parents[2] / "examples" / "fig_3_20.toml"
-        if fallback.is_file():
-            return fallback
         raise InputError("the built-in scenario is missing from the package", path=str(path))
     return path
 
