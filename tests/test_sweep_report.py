@@ -10,7 +10,8 @@ import pytest
 from models.errors import InputError
 from scripts.mps import main
 from sim.sweep import load_sweep, run_sweep
-from sim.sweep_report import make_report, mean_ci, wilson
+from sim.sweep_report import make_report
+from sim.sweep_stats import mean_ci, wilson
 
 TINY = """
 name = "tiny"
