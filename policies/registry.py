@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from models.errors import InputError
-
 #: Env id -> observation variant.
 ENV_IDS: dict[str, str] = {
     "mps/TerrainNav-v0": "thesis",
@@ -31,13 +29,3 @@ def register_envs() -> None:
                 kwargs={"variant": variant},
                 disable_env_checker=True,
             )
-
-
-def env_id_of(variant: str) -> str:
-    """The env id of an observation variant (InputError listing the valid ones)."""
-    for env_id, v in ENV_IDS.items():
-        if v == variant:
-            return env_id
-    raise InputError(
-        f"unknown variant {variant!r}; expected one of {sorted(ENV_IDS.values())}", field="variant"
-    )
