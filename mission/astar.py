@@ -30,11 +30,9 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from mission.grid_heap import sift_down, sift_up
+from mission.grid_search_core import SQRT2, octile_length, push, sift_down
 from mission.jps import jps, trace_jumps
 from models.errors import PlanningError
-
-SQRT2 = math.sqrt(2.0)
 
 
 @dataclass(frozen=True)
@@ -63,7 +61,7 @@ class GridPath:
 
 
 # --------------------------------------------------------------------------------------------------
-# numba core: one search routine for A* and Dijkstra (the heap is mission.grid_heap, JPS mission.jps)
+# numba core: one search routine for A* and Dijkstra (heap: mission.grid_search_core, JPS: mission.jps)
 
 
 @numba.njit(cache=True)
@@ -82,8 +80,7 @@ def _search(blocked, cost, weighted, width, start, goal, hmul):
     drs = np.array([1, 1, 0, -1, -1, -1, 0, 1])
     dcs = np.array([0, 1, 1, 1, 0, -1, -1, -1])
     steps = np.array([1.0, SQRT2, 1.0, SQRT2, 1.0, SQRT2, 1.0, SQRT2])
-    cap = 4096
-    heap = np.empty((cap, 3))
+    heap = np.empty((4096, 3))
     gr = goal // width
     gc = goal % width
     use_h = goal >= 0 and hmul > 0.0
@@ -133,12 +130,7 @@ def _search(blocked, cost, weighted, width, start, goal, hmul):
                         fv += hmul * (dr + k2 * dc)
                     else:
                         fv += hmul * (dc + k2 * dr)
-                if size == cap:
-                    cap *= 2
-                    bigger = np.empty((cap, 3))
-                    bigger[:size] = heap[:size]
-                    heap = bigger
-                sift_up(heap, size, fv, ng, nb)  # push
+                heap = push(heap, size, fv, ng, nb)
                 size += 1
     return g, parent
 
@@ -156,11 +148,7 @@ def _trace(parent, goal, width):
     for k in range(count - 1, -1, -1):
         out[k] = cur
         cur = parent[cur]
-    length = 0.0
-    for k in range(1, count):
-        d = abs(out[k] - out[k - 1])
-        length += 1.0 if (d == 1 or d == width) else SQRT2
-    return out, length
+    return out, octile_length(out, width)
 
 
 # --------------------------------------------------------------------------------------------------

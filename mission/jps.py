@@ -7,14 +7,10 @@ enter the open list, which is several times faster on room and maze maps. Runs i
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
 
-from mission.grid_heap import sift_down, sift_up
-
-SQRT2 = math.sqrt(2.0)
+from mission.grid_search_core import SQRT2, octile_length, push, sift_down
 
 
 @numba.njit(cache=True, inline="always")
@@ -62,8 +58,7 @@ def jps(blocked, width, start, goal):
     n = blocked.size
     g = np.full(n, np.inf)
     parent = np.full(n, -1, dtype=np.int32)
-    cap = 4096
-    heap = np.empty((cap, 3))
+    heap = np.empty((4096, 3))
     gr = goal // width
     gc = goal % width
     k2 = SQRT2 - 1.0
@@ -194,12 +189,7 @@ def jps(blocked, width, start, goal):
                 hr = abs(jr - gr)
                 hc = abs(jc - gc)
                 fv = ng + (max(hr, hc) + k2 * min(hr, hc))
-                if size == cap:
-                    cap *= 2
-                    bigger = np.empty((cap, 3))
-                    bigger[:size] = heap[:size]
-                    heap = bigger
-                sift_up(heap, size, fv, ng, jp)  # push
+                heap = push(heap, size, fv, ng, jp)
                 size += 1
     return g, parent
 
@@ -228,8 +218,4 @@ def trace_jumps(parent, goal, width):
             k -= 1
             out[k] = x
         cur = p
-    length = 0.0
-    for i in range(1, count):
-        d = abs(out[i] - out[i - 1])
-        length += 1.0 if (d == 1 or d == width) else SQRT2
-    return out, length
+    return out, octile_length(out, width)

@@ -1,13 +1,21 @@
-"""A binary heap over (f, g, flat index) rows for the numba grid searches (:mod:`mission.astar`).
+"""The numba pieces shared by the grid searches (:mod:`mission.astar`, :mod:`mission.jps`).
 
-Rows are ``[f, g, index]``; the order is smaller f first, then larger g (nearer the goal), then the
+A binary heap over ``[f, g, index]`` rows that grows by doubling (:func:`push`, :func:`sift_down`),
+and the octile length of a traced path of flat padded indices (:func:`octile_length`).
+
+The heap order is smaller f first, then larger g (nearer the goal), then the
 smaller flat index, so ties break the same way on every run. The helpers are inlined into the
 searches that call them.
 """
 
 from __future__ import annotations
 
+import math
+
 import numba
+import numpy as np
+
+SQRT2 = math.sqrt(2.0)
 
 
 @numba.njit(cache=True, inline="always")
@@ -62,3 +70,24 @@ def sift_down(heap, size):
     heap[pos, 0] = lf
     heap[pos, 1] = lg
     heap[pos, 2] = li
+
+
+@numba.njit(cache=True, inline="always")
+def push(heap, size, f, g, i):
+    """Push (f, g, i) onto a heap of ``size`` entries, doubling its storage when full; return the heap."""
+    if size == heap.shape[0]:
+        bigger = np.empty((2 * heap.shape[0], 3))
+        bigger[:size] = heap[:size]
+        heap = bigger
+    sift_up(heap, size, f, g, i)
+    return heap
+
+
+@numba.njit(cache=True)
+def octile_length(cells, width):
+    """Length in cells of a path of flat padded indices, one 8-connected move apart (diagonal sqrt 2)."""
+    length = 0.0
+    for k in range(1, cells.size):
+        d = abs(cells[k] - cells[k - 1])
+        length += 1.0 if (d == 1 or d == width) else SQRT2
+    return length
