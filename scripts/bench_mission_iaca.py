@@ -23,12 +23,11 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 
-from mission.bids import BidAgent, BidTask, euclidean  # noqa: E402
-from mission.comm import make_comm_graph  # noqa: E402
+from mission.bids import euclidean  # noqa: E402
 from mission.greedy import run_greedy  # noqa: E402
 from mission.iaca import run_iaca  # noqa: E402
-from mission.instances import random_team  # noqa: E402
 from mission.optimum import optimum_exhaustive, optimum_milp  # noqa: E402
+from mission.random_teams import random_team  # noqa: E402
 
 SIZES = ((4, 6), (10, 30), (50, 200))
 TILE_M = 100.0
@@ -38,17 +37,17 @@ DISCOUNT = 0.97
 def make_instance(n_agents: int, n_tasks: int, seed: int):
     """Return a seeded mixed team on a 100 m tile with capacity matching the task count."""
     rng = np.random.default_rng(seed)
-    limit = max(1, -(-n_tasks // n_agents))
-    agents = [
-        BidAgent(i, f"a{i}", "uav" if i % 2 else "ugv", tuple(rng.uniform(0, TILE_M, 2)), 1.0, limit)
-        for i in range(n_agents)
-    ]
-    kinds = ("uav", "ugv", "any")
-    tasks = [
-        BidTask(j, f"t{j}", kinds[j % 3], tuple(rng.uniform(0, TILE_M, 2)), float(rng.uniform(50, 150)))
-        for j in range(n_tasks)
-    ]
-    return agents, tasks, make_comm_graph("random", n_agents, rng=rng), rng
+    agents, tasks, graph = random_team(
+        rng,
+        agents=n_agents,
+        tasks=n_tasks,
+        tile_m=TILE_M,
+        kinds="cycle",
+        bundle_limit="fit",
+        profit=(50.0, 150.0),
+        topology="random",
+    )
+    return agents, tasks, graph, rng
 
 
 def _timed(fn, repeats: int):
@@ -121,9 +120,9 @@ def bench_quality(n_instances: int = 300, seed: int = 0) -> dict:
     ratios, agree, t_ex, t_milp = [], 0, 0.0, 0.0
     rng = np.random.default_rng(seed)
     for _ in range(n_instances):
-        m, t = int(rng.integers(1, 5)), int(rng.integers(1, 7))
-        agents, tasks = random_team(rng, m, t, extent_m=40.0, max_bundle=3)
-        graph = make_comm_graph("random", m, rng=rng)
+        agents, tasks, graph = random_team(
+            rng, agents=(1, 4), tasks=(1, 6), tile_m=40.0, bundle_limit=(1, 3), topology="random"
+        )
         res = run_iaca(agents, tasks, euclidean, graph, discount=0.95, rng=rng)
         t0 = time.perf_counter()
         ex = optimum_exhaustive(agents, tasks, euclidean, discount=0.95)

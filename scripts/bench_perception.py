@@ -21,8 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from models.data_paths import shared_data_root
+
 REPO = Path(__file__).resolve().parents[1]
-DEM = REPO.parent / "shared" / "data" / "dem" / "opentopography_RGR-pdal-topo" / "demsd2011.tif"
+SHARED = shared_data_root(REPO.parent / "shared" / "data")
+DEM = SHARED / "dem" / "opentopography_RGR-pdal-topo" / "demsd2011.tif"
 
 
 def bench_fuzzy(ref_grid: int = 40, map_size: int = 1024, seed: int = 0) -> dict:
@@ -176,7 +179,7 @@ def _tile(size: int = 100):
 
 def bench_walks(pairs: int = 50, seed: int = 0, planner: str = "astar", figure: Path | None = None) -> dict:
     """GA walks over ``pairs`` seeded start/goal pairs on a 100 x 100 DEM crop: success and steps."""
-    from mission.ga import WalkConfig, astar_planner, estimator_planner, walk
+    from mission.ga_walk import WalkConfig, astar_planner, estimator_planner, walk
     from mission.traversability import tau_maps
 
     tile, name = _tile()

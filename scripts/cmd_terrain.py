@@ -3,7 +3,7 @@
 Report a DEM tile (size, elevation range, slope statistics); with --out, write report.json, a hillshade and
 the slope/roughness/tau maps (.npy + .png, row 0 = south). DEM may be 'builtin'.
 
-Prints the tile report of :func:`models.dem.tile_report` (size, elevation range, slope statistics).
+Prints the tile report of :func:`models.tile_report.tile_report` (size, elevation range, slope statistics).
 With ``--out`` it writes ``report.json`` and ``height.png`` (hillshade), and, from the perception
 floor (``mission.traversability.tau_maps``), ``slope.npy``, ``roughness.npy``, ``tau.npy`` with a
 PNG of each and their statistics. Arrays are in grid order: row 0 is the south edge (SCENARIO.md);
@@ -67,7 +67,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def load(dem: str, cell_size: float | None, **holes: float | int | None) -> Terrain:
     """Load ``dem`` ('builtin' or a path) at ``cell_size`` metres (None: native).
 
-    ``holes``: ``max_hole_fraction`` / ``max_hole_cells`` of :func:`models.dem.fill_holes` (None:
+    ``holes``: ``max_hole_fraction`` / ``max_hole_cells`` of :func:`models.dem_holes.fill_holes` (None:
     the defaults).
     """
     from models import dem as dem_mod
@@ -230,7 +230,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.out is not None:
         check_out_dir(args.out)  # before the DEM is read
-    from models.dem import tile_report
+    from models.tile_report import tile_report
 
     def say(msg: str) -> None:
         if not args.quiet:

@@ -5,7 +5,8 @@ in ``mps --help``, the second paragraph of its docstring the description of ``mp
 ``add_arguments(parser)`` adds its arguments and ``run(args)`` runs it, returning an exit status. (A
 module may instead define ``register(subparsers)`` that adds its parser and sets ``func`` itself.)
 Exit 0 on success, 2 on bad input (one readable line on stderr), 1 on a failure during the run, 130 on
-SIGINT or SIGTERM at any moment (models.signals; one line); ``--debug`` shows the traceback. ``args.command_line`` is the command as typed (for manifests).
+SIGINT or SIGTERM at any moment (models.signals; one line); ``--debug`` shows the traceback.
+``args.command_line`` is the command as typed (for manifests).
 """
 
 from __future__ import annotations
@@ -70,6 +71,21 @@ def description_of(module) -> str:
     return " ".join(paragraphs[1].split()) if len(paragraphs) > 1 else ""
 
 
+def _name_checkout_data() -> None:
+    """Name a checkout's ``../shared/data`` in ``$MPS_SHARED_DATA`` unless set (models.data_paths).
+
+    The library reads the shared data folder only where the environment names it; the CLI, run from
+    a checkout, names the one beside it.
+    """
+    from pathlib import Path
+
+    from models.data_paths import ENV_VAR
+
+    beside = Path(scripts.__file__).resolve().parents[1].parent / "shared" / "data"
+    if beside.is_dir():
+        os.environ.setdefault(ENV_VAR, str(beside))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``mps`` with ``argv`` (default: sys.argv[1:]) and return the exit status.
 
@@ -78,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     interpreter teardown changes nothing; in-process callers get their own handlers back.
     """
     os.environ.setdefault("MUJOCO_GL", "egl")  # must precede any mujoco import
+    _name_checkout_data()
     from models.signals import interrupts, settle
 
     words = list(sys.argv[1:] if argv is None else argv)

@@ -212,7 +212,8 @@ def _execute(
     wall0: float,
 ) -> dict[str, Any]:
     """Plan, build the world and run the loop (module docstring); write the outputs."""
-    from mission.plan import plan_mission, plan_to_json
+    from mission.plan import plan_mission
+    from mission.plan_json import plan_to_json
     from sim.progress import MissionProgress, planned_end_s, remaining_end_s
 
     root_rng = np.random.default_rng(scenario.seed)

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sim.recorder import TaskState
+from sim.foxglove_msgs import TaskState
 from sim.run_common import ROUTE_COLOURS, route_line
 
 if TYPE_CHECKING:
@@ -162,7 +162,9 @@ def log_tau(rec: Recorder, t: float, name: str, lmap: Any, tau: np.ndarray, z: f
     """
     from foxglove.messages import Grid, PackedElementField, PackedElementFieldNumericType, Pose, Vector2
 
-    from sim.recorder import _quat, _stamp, _vec3
+    from sim.foxglove_msgs import quat as _quat
+    from sim.foxglove_msgs import stamp as _stamp
+    from sim.foxglove_msgs import vec3 as _vec3
 
     x0, y0 = lmap.origin_xy
     data = np.ascontiguousarray(tau, dtype="<f4")
@@ -184,7 +186,9 @@ def log_blocked(rec: Recorder, grid: Any) -> None:
     """Log /grid/blocked: the occupancy grid (1 = blocked for UGVs) as a foxglove Grid."""
     from foxglove.messages import Grid, PackedElementField, PackedElementFieldNumericType, Pose, Vector2
 
-    from sim.recorder import _quat, _stamp, _vec3
+    from sim.foxglove_msgs import quat as _quat
+    from sim.foxglove_msgs import stamp as _stamp
+    from sim.foxglove_msgs import vec3 as _vec3
 
     data = np.ascontiguousarray(grid.blocked.astype(np.uint8) * 255)
     cols = data.shape[1]

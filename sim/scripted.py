@@ -37,7 +37,7 @@ import numpy as np
 from mission.scenario import Scenario
 from models.outputs import RunFolder, check_out_dir
 from models.signals import interrupts
-from sim.recorder import TaskState
+from sim.foxglove_msgs import TaskState
 from sim.run_common import ROUTE_COLOURS, TIP_LIMIT_DEG, route_line
 from sim.run_common import round_or_none as _round
 from sim.run_loop import LoopOptions, RunShell, build_world, check_run_inputs, follow_name, terrain_entry

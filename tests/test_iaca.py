@@ -20,7 +20,7 @@ from mission.bids import (
 from mission.comm import make_comm_graph
 from mission.greedy import run_greedy
 from mission.iaca import run_iaca
-from mission.instances import random_team, random_topology_graph
+from mission.random_teams import random_team
 from mission.scenario import parse_scenario
 from models.errors import InputError, PlanningError
 
@@ -29,10 +29,11 @@ N_INSTANCES = 300
 
 def random_instance(seed: int, max_agents: int = 6, max_tasks: int = 14, same_speed: bool = True):
     rng = np.random.default_rng(seed)
-    m, t = int(rng.integers(1, max_agents + 1)), int(rng.integers(0, max_tasks + 1))
-    speed = 1.0 if same_speed else (lambda g: g.uniform(0.5, 3.0))
-    agents, tasks = random_team(rng, m, t, speed=speed)
-    return agents, tasks, random_topology_graph(rng, m), rng
+    speed = 1.0 if same_speed else (0.5, 3.0)
+    agents, tasks, graph = random_team(
+        rng, agents=(1, max_agents), tasks=(0, max_tasks), tile_m=60.0, speed=speed
+    )
+    return agents, tasks, graph, rng
 
 
 def check_invariants(agents, tasks, res, *, dropped=()):

@@ -9,15 +9,16 @@ from mission.bids import BidAgent, BidTask, can_take, euclidean
 from mission.comm import make_comm_graph
 from mission.greedy import run_greedy
 from mission.iaca import Attack, run_iaca
-from mission.instances import random_team, random_topology_graph
+from mission.random_teams import random_team
 from models.errors import InputError, PlanningError
 
 
 def random_instance(seed: int, min_agents: int = 2, max_agents: int = 6, max_tasks: int = 14):
     rng = np.random.default_rng(1000 + seed)
-    m, t = int(rng.integers(min_agents, max_agents + 1)), int(rng.integers(1, max_tasks + 1))
-    agents, tasks = random_team(rng, m, t)
-    return agents, tasks, random_topology_graph(rng, m), rng
+    agents, tasks, graph = random_team(
+        rng, agents=(min_agents, max_agents), tasks=(1, max_tasks), tile_m=60.0
+    )
+    return agents, tasks, graph, rng
 
 
 def valid(agents, tasks, res, dropped=()):
@@ -58,15 +59,10 @@ def test_loss_is_seeded():
     assert a == b
 
 
-def uav_row(n_agents: int, n_tasks: int):
-    """UAVs 5 m apart on y = 0 and tasks of any kind 5 m apart on y = 3."""
-    agents = [BidAgent(i, f"a{i}", "uav", (5.0 * i, 0.0)) for i in range(n_agents)]
-    return agents, [BidTask(j, f"t{j}", "any", (5.0 * j, 3.0)) for j in range(n_tasks)]
-
-
 def test_unconverged_consensus_raises_instead_of_guessing():
     rng = np.random.default_rng(0)
-    agents, tasks = uav_row(8, 8)
+    agents = [BidAgent(i, f"a{i}", "uav", (5.0 * i, 0.0)) for i in range(8)]
+    tasks = [BidTask(j, f"t{j}", "any", (5.0 * j, 3.0)) for j in range(8)]
     graph = make_comm_graph("line", 8, rng=rng)
     with pytest.raises(PlanningError, match="did not agree"):
         run_iaca(agents, tasks, euclidean, graph, discount=0.97, rng=rng, loss=0.9, max_extra_rounds=0)
@@ -120,7 +116,8 @@ def test_dropout_before_the_first_iteration_equals_a_team_without_it():
 
 def test_dropout_that_splits_the_graph_is_refused():
     rng = np.random.default_rng(0)
-    agents, tasks = uav_row(4, 6)
+    agents = [BidAgent(i, f"a{i}", "uav", (5.0 * i, 0.0)) for i in range(4)]
+    tasks = [BidTask(j, f"t{j}", "any", (5.0 * j, 3.0)) for j in range(6)]
     star = make_comm_graph("star", 4, rng=rng)
     with pytest.raises(PlanningError, match="disconnect"):
         run_iaca(agents, tasks, euclidean, star, discount=0.97, rng=rng, dropouts={1: [0]})

@@ -8,18 +8,23 @@ import pytest
 from mission.bids import BidAgent, BidTask, bundle_score, can_take, euclidean
 from mission.comm import make_comm_graph
 from mission.iaca import run_iaca
-from mission.instances import random_team
 from mission.optimum import optimum_exhaustive, optimum_milp
+from mission.random_teams import random_team
 from models.errors import InputError
 
 
 def small_instance(seed: int):
     rng = np.random.default_rng(5000 + seed)
-    m, t = int(rng.integers(1, 5)), int(rng.integers(1, 7))
-    agents, tasks = random_team(
-        rng, m, t, extent_m=40.0, max_bundle=3, speed=lambda g: g.choice([1.0, 1.0, 2.0])
+    agents, tasks, graph = random_team(
+        rng,
+        agents=(1, 4),
+        tasks=(1, 6),
+        tile_m=40.0,
+        speed=[1.0, 1.0, 2.0],
+        bundle_limit=(1, 3),
+        topology="random",
     )
-    return agents, tasks, make_comm_graph("random", m, rng=rng), rng
+    return agents, tasks, graph, rng
 
 
 def feasible_score(agents, tasks, bundles, per_second):

@@ -11,7 +11,8 @@ from run_scenarios import scenario_text
 from models.errors import InputError
 from scripts.mps import main
 from sim.sweep import load_sweep, run_sweep
-from sim.sweep_report import make_report, mean_ci, wilson
+from sim.sweep_report import make_report
+from sim.sweep_stats import mean_ci, wilson
 
 TINY = scenario_text("sweep_report_tiny")
 
