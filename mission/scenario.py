@@ -11,10 +11,11 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from mission.distributed.network import NETWORK_KEYS, NetworkSpec, parse_network
 from models.dem import DEFAULT_MAX_HOLE_CELLS, DEFAULT_MAX_HOLE_FRACTION
 from models.errors import InputError, ScenarioError
 
@@ -67,11 +68,12 @@ class ObstacleSpec:
 
 @dataclass(frozen=True)
 class CommSpec:
-    """`[comm]`: the communication graph of the team and its message loss."""
+    """`[comm]`: the communication graph of the team, its message loss and the network model."""
 
     topology: str = "random"
     edges: tuple[tuple[int, int], ...] = ()
     loss: float = 0.0
+    network: NetworkSpec = field(default_factory=NetworkSpec)  # transport, latency, partitions...
 
 
 @dataclass(frozen=True)
@@ -463,7 +465,7 @@ def _build(r: _Reader, data: dict, base: Path, path: Path | None) -> Scenario:
         random_fraction=r.number(o, "random_fraction", "obstacles", 0.0, lo=0.0, hi=0.9),
     )
 
-    c = r.table(top.get("comm"), "comm", {"topology", "edges", "loss"})
+    c = r.table(top.get("comm"), "comm", {"topology", "edges", "loss", *NETWORK_KEYS})
     comm = CommSpec(
         topology=r.string(c, "topology", "comm", "random", TOPOLOGIES),
         edges=r.vectors(c.get("edges", []), "comm.edges", 2, integer=True),
@@ -603,6 +605,8 @@ def _build(r: _Reader, data: dict, base: Path, path: Path | None) -> Scenario:
             )
     if comm.topology == "explicit":
         _check_connected(r, n, comm.edges)
+    network = parse_network(c, r.fail, loss=comm.loss, agent_names=[ag.name for ag in agents])
+    comm = replace(comm, network=network)
 
     return Scenario(
         name,

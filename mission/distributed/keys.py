@@ -1,0 +1,83 @@
+"""Key expressions of a run (Zenoh syntax; the loopback transport matches them the same way).
+
+Every key starts with ``mps/<run>/`` so that two runs on one host never hear each other. A key is
+``/``-separated chunks; in a subscription ``*`` matches exactly one chunk and ``**`` any number of
+chunks (zero included), as in Zenoh. docs/distributed.md lists every key and its message.
+"""
+
+from __future__ import annotations
+
+import re
+
+from models.errors import InputError
+
+_CHUNK = re.compile(r"[A-Za-z0-9_.\-]+")
+
+#: participant name of the physics world
+WORLD = "world"
+
+
+def _check(part: str, what: str) -> str:
+    if not _CHUNK.fullmatch(part):
+        raise InputError(
+            f"{what} {part!r} must be letters, digits, '_', '.' or '-' (one key chunk)", field=what
+        )
+    return part
+
+
+def robot_state(run: str, robot: str) -> str:
+    """World -> agent: :class:`~mission.distributed.messages.RobotState` of ``robot``."""
+    return f"mps/{_check(run, 'run')}/robot/{_check(robot, 'robot')}/state"
+
+
+def lidar(run: str, robot: str) -> str:
+    """World -> agent: :class:`~mission.distributed.messages.LidarScan` of ``robot``."""
+    return f"mps/{_check(run, 'run')}/robot/{_check(robot, 'robot')}/lidar"
+
+
+def command(run: str, robot: str) -> str:
+    """Agent -> world: route and next-cell commands for ``robot``."""
+    return f"mps/{_check(run, 'run')}/robot/{_check(robot, 'robot')}/cmd"
+
+
+def iaca(run: str, agent: str) -> str:
+    """Agent -> agents: :class:`~mission.distributed.messages.IacaBids` of ``agent``."""
+    return f"mps/{_check(run, 'run')}/iaca/{_check(agent, 'agent')}"
+
+
+def cbca(run: str, agent: str) -> str:
+    """Agent -> agents: :class:`~mission.distributed.messages.CbcaShare` of ``agent``."""
+    return f"mps/{_check(run, 'run')}/cbca/{_check(agent, 'agent')}"
+
+
+def announce(run: str, participant: str) -> str:
+    """Any -> all: :class:`~mission.distributed.messages.Alive` of ``participant``."""
+    return f"mps/{_check(run, 'run')}/announce/{_check(participant, 'participant')}"
+
+
+def alive(run: str, participant: str) -> str:
+    """The liveliness token of ``participant`` (``*`` to watch them all)."""
+    if participant != "*":
+        _check(participant, "participant")
+    return f"mps/{_check(run, 'run')}/alive/{participant}"
+
+
+def last_chunk(key: str) -> str:
+    """The last chunk of ``key`` (a participant name for ``iaca``, ``cbca``, ``alive`` keys)."""
+    return key.rsplit("/", 1)[-1]
+
+
+def matches(key_expr: str, key: str) -> bool:
+    """Tell whether the concrete ``key`` matches ``key_expr`` (``*``: one chunk, ``**``: any)."""
+    return _match(key_expr.split("/"), key.split("/"))
+
+
+def _match(pat: list[str], parts: list[str]) -> bool:
+    if not pat:
+        return not parts
+    head = pat[0]
+    if head == "**":
+        return any(_match(pat[1:], parts[k:]) for k in range(len(parts) + 1))
+    if not parts:
+        return False
+    return (head == "*" or head == parts[0]) and _match(pat[1:], parts[1:])
