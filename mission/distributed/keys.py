@@ -2,7 +2,8 @@
 
 Every key starts with ``mps/<run>/`` so that two runs on one host never hear each other. A key is
 ``/``-separated chunks; in a subscription ``*`` matches exactly one chunk and ``**`` any number of
-chunks (zero included), as in Zenoh. docs/distributed.md lists every key and its message.
+chunks (zero included), as in Zenoh; every key function takes ``"*"`` for a name.
+docs/distributed.md lists every key and its message.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ WORLD = "world"
 
 
 def _check(part: str, what: str) -> str:
-    if not _CHUNK.fullmatch(part):
+    if part != "*" and not _CHUNK.fullmatch(part):  # "*": a subscription to every name
         raise InputError(
             f"{what} {part!r} must be letters, digits, '_', '.' or '-' (one key chunk)", field=what
         )
@@ -57,9 +58,7 @@ def announce(run: str, participant: str) -> str:
 
 def alive(run: str, participant: str) -> str:
     """The liveliness token of ``participant`` (``*`` to watch them all)."""
-    if participant != "*":
-        _check(participant, "participant")
-    return f"mps/{_check(run, 'run')}/alive/{participant}"
+    return f"mps/{_check(run, 'run')}/alive/{_check(participant, 'participant')}"
 
 
 def last_chunk(key: str) -> str:

@@ -95,7 +95,13 @@ class Node:
         if name != self.brain.name:
             self._send(self.brain.on_peer(name, alive, self.clock.now()))
 
+    def send(self, out: Outbox) -> None:
+        """Publish ``out`` (messages a brain returned outside a callback, e.g. a task done)."""
+        self._send(out)
+
     def _send(self, out: Outbox) -> None:
+        if self.stopped:
+            return
         for key, msg in out:
             self.transport.publish(key, encode(msg))
             self.sent += 1

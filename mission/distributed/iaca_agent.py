@@ -1,0 +1,299 @@
+"""Asynchronous IACA: one agent's bidding brain, acting on messages as they arrive (ACBBA-style).
+
+IACA (:mod:`mission.iaca`) runs global rounds: every agent bids, MAX-consensus runs for the
+diameter, then every agent validates. Here there are no rounds. Each agent is the only authority
+on its own claims and publishes them, time-stamped and versioned, in an ``IacaBids`` message:
+
+1. **Claims.** An agent's bundle is a list of task ids in execution order with the eq. 2.9 bid it
+   made on each, computed by the project's :class:`mission.bids.Bidder` with that task appended
+   after the earlier ones (the same numbers synchronous IACA and the greedy auction see).
+   ``version`` counts changes of the claims; every message also has a ``seq``, and a receiver
+   keeps, per sender, the message with the highest ``seq`` (newer time stamps replace older).
+2. **Release** (on every arrival). Walking its bundle from the first unlocked task, the agent
+   drops the first task some live agent's latest claim outbids (higher bid; equal bids: lower
+   agent id), or that is locked by another agent or done, *and every task after it*: their bids
+   were made with that task ahead of them (CBBA's rule).
+3. **Extend.** It then appends, one at a time, its best task among those whose bid it would win
+   against every claim it knows (highest bid, lower task id on ties), until its bundle is full.
+4. **Re-broadcast on change.** It publishes when its claims changed, when it processed a new
+   version of someone (its ``heard`` vector changed: an acknowledgement), and every
+   ``heartbeat_s`` (so a lost message is repaired).
+5. **Agreement and locks.** An agent detects agreement when it holds a message from every live
+   agent and each of those messages ``heard`` exactly the versions it knows of everyone (its own
+   included): every agent then computed its claims from the same claims of all, and with nothing
+   new none changes again. On agreement it locks its whole bundle (publishes it as ``locked``);
+   locked tasks are never released, beat every bid, and only a locked task is executed
+   (:meth:`IacaAgent.route`). Two agents never lock one task: agreement needs each to have heard
+   the other's claim before the other had heard its, which is a cycle.
+6. **Failures.** When a peer's liveliness token goes, its claims (locked ones included) are
+   forgotten and its tasks return to the auction; tasks it reported done stay done.
+
+Equal to the synchronous reference: with bids that never rise as a bundle grows (``Bidder`` keeps
+them diminishing) this is CBBA's bundle construction with perfect knowledge of each agent's claim,
+which converges to the sequential greedy auction's allocation (Choi, Brunet and How 2009,
+"Consensus-based decentralized auctions for robust task allocation"), and so to IACA's
+(docs/allocation.md). Convergence is bounded in docs/distributed.md. During a partition no
+agent can see agreement with the other side, so nothing new is locked until it heals; what was
+locked before goes on.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mission.bids import BidAgent, Bidder, BidTask, DistanceFn, LegCache, check_discount, speeds_differ
+from mission.distributed import keys
+from mission.distributed.messages import IacaBids, Message
+from mission.distributed.node import Outbox
+from models.errors import InputError
+
+
+@dataclass(frozen=True)
+class _Claim:
+    bid: float
+    agent_id: int
+    locked: bool
+
+
+class IacaAgent:
+    """The asynchronous IACA brain of agent ``me`` in ``team`` over ``tasks`` (see the module doc).
+
+    ``distance`` gives leg metres (as for :func:`mission.iaca.run_iaca`), ``discount`` is lambda of
+    eq. 2.9, ``per_second`` (default: when the team's speeds differ) measures embark in seconds.
+    ``heartbeat_s``: sim seconds between re-broadcasts of the latest claims.
+    """
+
+    def __init__(
+        self,
+        me: BidAgent,
+        team: Sequence[BidAgent],
+        tasks: Sequence[BidTask],
+        distance: DistanceFn,
+        *,
+        discount: float,
+        run: str,
+        per_second: bool | None = None,
+        heartbeat_s: float = 0.25,
+    ) -> None:
+        check_discount(discount)
+        if not heartbeat_s > 0:
+            raise InputError(f"heartbeat_s {heartbeat_s!r}, expected > 0 s", field="heartbeat_s")
+        names = [a.name for a in team]
+        if me.name not in names:
+            raise InputError(f"agent {me.name!r} is not in the team {names}", field="agents")
+        self.me = me
+        self.name = me.name
+        self.run = run
+        self.period_s = float(heartbeat_s)
+        self.ids = {a.name: a.id for a in team}
+        self.tasks = sorted(tasks, key=lambda t: t.id)
+        self.index = {t.id: j for j, t in enumerate(self.tasks)}
+        self.discount = discount
+        self.per_second = speeds_differ(team) if per_second is None else per_second
+        self.legs = LegCache(distance)
+        self.bundle: list[int] = []  # task indices, execution order
+        self.bids: list[float] = []
+        self.locked = 0
+        self.done: set[int] = set()
+        self.version = 0
+        self.seq = 0
+        self.reports: dict[str, IacaBids] = {}
+        self.alive = {n for n in names if n != me.name}
+        self.dead: set[str] = set()
+        self.agreed_at: float | None = None  # sim s: agreement first seen on the current view
+        self.last_change_t = 0.0
+        self._bidder = self._fresh_bidder()
+
+    # -- Brain --------------------------------------------------------------------------------------
+
+    def subscriptions(self) -> Sequence[str]:
+        """IACA messages of every agent of the run."""
+        return (keys.iaca(self.run, "*"),)
+
+    def start(self, now: float) -> Outbox:
+        """Bid on what is free and tell everyone."""
+        self._update(now)
+        self._lock_on_agreement(now)  # alone in the team: agreed at once
+        return [self._report(now)]
+
+    def on_message(self, msg: Message, now: float) -> Outbox:
+        """Keep the newest ``IacaBids`` of each peer; release, extend, re-broadcast on change."""
+        if not isinstance(msg, IacaBids) or msg.sender == self.name or msg.sender not in self.ids:
+            return []
+        old = self.reports.get(msg.sender)
+        if old is not None and old.seq >= msg.seq:
+            return []
+        self.reports[msg.sender] = msg
+        if msg.sender in self.dead:
+            return []
+        acked = old is None or old.version != msg.version
+        changed = self._update(now)
+        if changed or acked:
+            self.agreed_at = None
+        locked = self._lock_on_agreement(now)
+        return [self._report(now)] if changed or acked or locked else []
+
+    def on_peer(self, name: str, alive: bool, now: float) -> Outbox:
+        """A lost liveliness token: forget that agent's claims and re-auction its tasks."""
+        if alive or name not in self.alive:
+            return []
+        self.alive.discard(name)
+        self.dead.add(name)
+        self._update(now)
+        self.agreed_at = None
+        self._lock_on_agreement(now)
+        return [self._report(now)]
+
+    def wake(self, now: float) -> Outbox:
+        """Heartbeat: re-broadcast the latest claims (repairs lost messages)."""
+        self._lock_on_agreement(now)
+        return [self._report(now)]
+
+    # -- mission side ------------------------------------------------------------------------------
+
+    def complete(self, task_id: int, now: float) -> Outbox:
+        """Report locked task ``task_id`` done (the robot reached it); it is never auctioned again."""
+        j = self.index[task_id]
+        if j not in self.bundle[: self.locked]:
+            raise InputError(f"{self.name}: task id {task_id} is not locked in its bundle", field="task")
+        self.done.add(j)
+        self.version += 1
+        self.last_change_t = now
+        self.agreed_at = None
+        return [self._report(now)]
+
+    def route(self) -> list[BidTask]:
+        """Locked tasks not yet done, in execution order: what the robot may go and do now."""
+        return [self.tasks[j] for j in self.bundle[: self.locked] if j not in self.done]
+
+    def bundle_names(self) -> tuple[str, ...]:
+        """Task names of the current bundle (locked and tentative), in order."""
+        return tuple(self.tasks[j].name for j in self.bundle)
+
+    def winners(self) -> dict[str, str | None]:
+        """The view of this agent: task name -> the agent holding it (None: nobody)."""
+        claims = self._claims(include_self=True)
+        inv = {v: k for k, v in self.ids.items()}
+        return {t.name: (inv[claims[j].agent_id] if j in claims else None) for j, t in enumerate(self.tasks)}
+
+    # -- the rules ---------------------------------------------------------------------------------
+
+    def _fresh_bidder(self) -> Bidder:
+        b = Bidder(self.me, self.tasks, self.legs, self.discount, per_second=self.per_second)
+        every = np.ones(len(self.tasks), dtype=bool)
+        for j in self.bundle:
+            b.add(j, every)
+        return b
+
+    def _claims(self, *, include_self: bool = False) -> dict[int, _Claim]:
+        """Best claim per task index among live peers (and this agent): locked first, then bid, id."""
+        best: dict[int, _Claim] = {}
+        sources = [
+            (self.ids[n], r.bundle, r.bids, r.locked) for n, r in self.reports.items() if n in self.alive
+        ]
+        if include_self:
+            sources.append((self.me.id, tuple(self.tasks[j].id for j in self.bundle), self.bids, self.locked))
+        for agent_id, bundle, bids, locked in sources:
+            for p, (tid, b) in enumerate(zip(bundle, bids, strict=True)):
+                j = self.index.get(tid)
+                if j is None:
+                    continue
+                c = _Claim(float(b), agent_id, p < locked)
+                if j not in best or _beats(c, best[j]):
+                    best[j] = c
+        return best
+
+    def _done_anywhere(self) -> set[int]:
+        out = set(self.done)
+        for r in self.reports.values():
+            out.update(self.index[t] for t in r.done if t in self.index)
+        return out
+
+    def _update(self, now: float) -> bool:
+        before = (list(self.bundle), list(self.bids))
+        claims = self._claims()
+        done = self._done_anywhere()
+        mine = _Claim
+        for p in range(self.locked, len(self.bundle)):
+            j = self.bundle[p]
+            c = claims.get(j)
+            if j in done or (c is not None and _beats(c, mine(self.bids[p], self.me.id, False))):
+                del self.bundle[p:], self.bids[p:]
+                self._bidder = self._fresh_bidder()
+                break
+        every = np.ones(len(self.tasks), dtype=bool)
+        while not self._bidder.full:
+            values = self._bidder.values
+            mask = np.zeros(len(self.tasks), dtype=bool)
+            for j in range(len(self.tasks)):
+                if j in done or j in self.bundle or values[j] == -math.inf:
+                    continue
+                c = claims.get(j)
+                mask[j] = c is None or _beats(mine(float(values[j]), self.me.id, False), c)
+            j, b = self._bidder.best(mask)
+            if j < 0:
+                break
+            self.bundle.append(j)
+            self.bids.append(b)
+            self._bidder.add(j, every)
+        changed = (self.bundle, self.bids) != before
+        if changed:
+            self.version += 1
+            self.last_change_t = now
+        return changed
+
+    def _agreed(self) -> bool:
+        view = {self.name: self.version}
+        for n in self.alive:
+            if n not in self.reports:
+                return False
+            view[n] = self.reports[n].version
+        return all(all(self.reports[n].heard.get(k) == v for k, v in view.items()) for n in self.alive)
+
+    def _lock_on_agreement(self, now: float) -> bool:
+        """On agreement, record when and lock the bundle; True when the lock changed the claims."""
+        if not self._agreed():
+            return False
+        changed = self.locked < len(self.bundle)
+        if changed:
+            self.locked = len(self.bundle)
+            self.version += 1
+            self.last_change_t = now
+            self.agreed_at = None
+        if self.agreed_at is None and self._agreed():  # after a lock: at once only when alone
+            self.agreed_at = now
+        return changed
+
+    def _report(self, now: float) -> tuple[str, IacaBids]:
+        self.seq += 1
+        heard = {n: r.version for n, r in self.reports.items() if n in self.alive}
+        heard[self.name] = self.version
+        claims = self._claims(include_self=True)
+        inv = {v: k for k, v in self.ids.items()}
+        winners = tuple(inv[claims[j].agent_id] if j in claims else "" for j in range(len(self.tasks)))
+        wbids = tuple(claims[j].bid if j in claims else -math.inf for j in range(len(self.tasks)))
+        msg = IacaBids(
+            t=now,
+            sender=self.name,
+            version=self.version,
+            seq=self.seq,
+            bundle=tuple(self.tasks[j].id for j in self.bundle),
+            bids=tuple(self.bids),
+            locked=self.locked,
+            done=tuple(sorted(self.tasks[j].id for j in self.done)),
+            heard=heard,
+            winners=winners,
+            winning_bids=wbids,
+        )
+        return keys.iaca(self.run, self.name), msg
+
+
+def _beats(a: _Claim, b: _Claim) -> bool:
+    """Claim ``a`` wins over ``b``: a lock, else the higher bid, else the lower agent id."""
+    if a.locked != b.locked:
+        return a.locked
+    return (a.bid, -a.agent_id) > (b.bid, -b.agent_id)

@@ -1,0 +1,140 @@
+"""A whole team of brains on one loopback bus, and the asynchronous IACA run built on it.
+
+:class:`LoopbackTeam` is the in-process twin of a Zenoh run: one clock, one
+:class:`~mission.distributed.transport.LoopbackBus`, every participant's transport wrapped by the
+same :class:`~mission.distributed.network.NetworkModel`, one :class:`~mission.distributed.node.Node`
+per brain. :func:`run_async_iaca` runs :class:`~mission.distributed.iaca_agent.IacaAgent` brains
+on it until a sim-time limit and reports the allocation, its agreement and the traffic.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+from mission.bids import BidAgent, BidTask, DistanceFn
+from mission.distributed.clock import ManualClock
+from mission.distributed.iaca_agent import IacaAgent
+from mission.distributed.network import ModelledTransport, NetworkModel, NetworkSpec, Traffic
+from mission.distributed.node import Brain, Node
+from mission.distributed.transport import LoopbackBus
+
+
+class LoopbackTeam:
+    """``brains`` as participants of run ``run`` on one bus, under ``spec`` seeded by ``seed``."""
+
+    def __init__(self, brains: Sequence[Brain], spec: NetworkSpec, *, seed: int, run: str = "loop") -> None:
+        self.clock = ManualClock()
+        self.bus = LoopbackBus(self.clock)
+        self.model = NetworkModel(spec, seed)
+        self.transports: dict[str, ModelledTransport] = {}
+        self.nodes: dict[str, Node] = {}
+        for b in brains:
+            t = self.model.wrap(self.bus.transport(b.name), self.clock)
+            self.transports[b.name] = t
+            self.nodes[b.name] = Node(b, t, self.clock, run=run)
+        for node in self.nodes.values():
+            node.start()
+
+    def advance(self, t: float) -> None:
+        """Run the team to sim time ``t`` s."""
+        self.clock.advance(t)
+
+    def kill_at(self, name: str, t: float) -> None:
+        """Stop participant ``name`` at sim time ``t`` (its token goes: an agent failure)."""
+        self.clock.call_at(t, self.nodes[name].stop)
+
+    def traffic(self) -> Traffic:
+        """Sum of every participant's message counts."""
+        total = Traffic()
+        for t in self.transports.values():
+            for k, v in t.traffic.as_dict().items():
+                setattr(total, k, getattr(total, k) + v)
+        return total
+
+
+@dataclass(frozen=True)
+class AsyncIacaResult:
+    """The end of an asynchronous IACA run.
+
+    ``bundles``: agent name -> its claimed task names in order (killed agents: empty);
+    ``locked``: agent name -> how many of them are locked; ``unassigned``: tasks nobody holds;
+    ``agreed``: every live agent's view of the winners is the same and no task is held twice;
+    ``consensus_time_s``: sim time at which the last live agent saw agreement on the final
+    claims (None: some never did); ``traffic``: messages sent, received and lost.
+    """
+
+    bundles: dict[str, tuple[str, ...]]
+    locked: dict[str, int]
+    unassigned: tuple[str, ...]
+    agreed: bool
+    consensus_time_s: float | None
+    traffic: Traffic
+    agents: dict[str, IacaAgent] = field(repr=False, default_factory=dict)
+
+    def owners(self) -> dict[str, list[str]]:
+        """Task name -> every live agent holding it (a correct allocation has one each)."""
+        out: dict[str, list[str]] = {}
+        for name, bundle in self.bundles.items():
+            for t in bundle:
+                out.setdefault(t, []).append(name)
+        return out
+
+
+def run_async_iaca(
+    agents: Sequence[BidAgent],
+    tasks: Sequence[BidTask],
+    distance: DistanceFn,
+    *,
+    discount: float,
+    spec: NetworkSpec | None = None,
+    seed: int = 0,
+    until_s: float = 30.0,
+    heartbeat_s: float = 0.25,
+    kills: Mapping[str, float] | None = None,
+    per_second: bool | None = None,
+    run: str = "iaca",
+) -> AsyncIacaResult:
+    """Run one :class:`IacaAgent` per agent on a loopback team for ``until_s`` sim seconds.
+
+    ``spec`` is the network (default perfect), ``seed`` its draws; ``kills`` maps agent names to
+    the sim time their participant stops (an agent failure).
+    """
+    brains = [
+        IacaAgent(
+            a,
+            agents,
+            tasks,
+            distance,
+            discount=discount,
+            run=run,
+            per_second=per_second,
+            heartbeat_s=heartbeat_s,
+        )
+        for a in agents
+    ]
+    team = LoopbackTeam(brains, spec or NetworkSpec(), seed=seed, run=run)
+    for name, t in (kills or {}).items():
+        team.kill_at(name, t)
+    team.advance(until_s)
+    return summarise(team, brains)
+
+
+def summarise(team: LoopbackTeam, brains: Sequence[IacaAgent]) -> AsyncIacaResult:
+    """The :class:`AsyncIacaResult` of ``brains`` running on ``team`` now."""
+    live = [b for b in brains if not team.nodes[b.name].stopped]
+    bundles = {b.name: (b.bundle_names() if b in live else ()) for b in brains}
+    held = [t for bundle in bundles.values() for t in bundle]
+    views = [b.winners() for b in live]
+    agreed = len(held) == len(set(held)) and all(v == views[0] for v in views)
+    times = [b.agreed_at for b in live]
+    names = [t.name for t in sorted(brains[0].tasks, key=lambda t: t.id)] if brains else []
+    return AsyncIacaResult(
+        bundles=bundles,
+        locked={b.name: (b.locked if b in live else 0) for b in brains},
+        unassigned=tuple(n for n in names if n not in set(held)),
+        agreed=agreed,
+        consensus_time_s=(max(times) if times and None not in times else None),  # type: ignore[type-var]
+        traffic=team.traffic(),
+        agents={b.name: b for b in brains},
+    )
