@@ -65,7 +65,7 @@ def test_partition_cuts_the_group_from_the_rest_only_in_its_window():
 
 def test_bandwidth_queues_frames_on_the_senders_link():
     spec = NetworkSpec(bandwidth_kbps=8.0)  # 1000 bytes per second
-    clock, a, b, got = _pair(spec)
+    clock, a, _, got = _pair(spec)
     for _ in range(3):
         a.publish("k/a", b"x" * 90)  # ~100-byte frames: ~0.1 s each on the link
     clock.advance(5.0)

@@ -4,7 +4,9 @@
 :class:`~mission.distributed.transport.LoopbackBus`, every participant's transport wrapped by the
 same :class:`~mission.distributed.network.NetworkModel`, one :class:`~mission.distributed.node.Node`
 per brain. :func:`run_async_iaca` runs :class:`~mission.distributed.iaca_agent.IacaAgent` brains
-on it until a sim-time limit and reports the allocation, its agreement and the traffic.
+on it until a sim-time limit and reports the allocation, its agreement and the traffic;
+:func:`run_cbca_over_messages` runs :class:`~mission.distributed.cbca_agent.CbcaAgent` brains on a
+grid, each robot doing what its agent decides.
 """
 
 from __future__ import annotations
@@ -12,7 +14,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from mission.bids import BidAgent, BidTask, DistanceFn
+from mission.distributed.cbca_agent import CbcaAgent
 from mission.distributed.clock import ManualClock
 from mission.distributed.iaca_agent import IacaAgent
 from mission.distributed.network import ModelledTransport, NetworkModel, NetworkSpec, Traffic
@@ -137,4 +142,82 @@ def summarise(team: LoopbackTeam, brains: Sequence[IacaAgent]) -> AsyncIacaResul
         consensus_time_s=(max(times) if times and None not in times else None),  # type: ignore[type-var]
         traffic=team.traffic(),
         agents={b.name: b for b in brains},
+    )
+
+
+@dataclass(frozen=True)
+class CbcaMessagesResult:
+    """Grid-level CBCA over messages, as executed.
+
+    ``timed_paths``: (row, col, tick) per agent, one entry per tick from 0; ``finished``: every
+    live agent visited its milestones and stands on its last cell, after ``ticks``; ``holds``:
+    moves the safety filter refused; ``traffic``: messages sent, received, lost.
+    """
+
+    timed_paths: tuple[tuple[tuple[int, int, int], ...], ...]
+    finished: bool
+    ticks: int
+    holds: int
+    traffic: Traffic
+
+
+def run_cbca_over_messages(
+    blocked: np.ndarray,
+    paths: Sequence[Sequence[tuple[int, int]]],
+    *,
+    danger_radius: int,
+    window: int,
+    spec: NetworkSpec | None = None,
+    seed: int = 0,
+    milestones: Sequence[Sequence[tuple[int, int]]] | None = None,
+    max_ticks: int | None = None,
+    tick_s: float = 0.5,
+    kills: Mapping[int, int] | None = None,
+    run: str = "cbca",
+) -> CbcaMessagesResult:
+    """Run one :class:`CbcaAgent` per path on a loopback team, each robot doing what its agent decides.
+
+    Stops when every live agent finished or after ``max_ticks`` (default ``4 * longest path + 60``).
+    ``kills`` maps agent indices to the tick at whose start their participant stops (it then stays
+    where it is).
+    """
+    names = [f"ugv{i}" for i in range(len(paths))]
+    starts = [tuple(p[0]) for p in paths]
+    brains = [
+        CbcaAgent(
+            i,
+            names,
+            blocked,
+            paths[i],
+            starts,
+            danger_radius=danger_radius,
+            window=window,
+            run=run,
+            milestones=milestones[i] if milestones else None,
+            tick_s=tick_s,
+        )
+        for i in range(len(paths))
+    ]
+    team = LoopbackTeam(brains, spec or NetworkSpec(), seed=seed, run=run)
+    limit = max_ticks if max_ticks is not None else 4 * max(len(p) for p in paths) + 60
+    for i, tick in (kills or {}).items():
+        team.kill_at(names[i], tick * tick_s - 1e-6)
+    ticks = 0
+    while ticks < limit:
+        ticks += 1
+        team.advance(ticks * tick_s - 1e-6)  # every decision of tick ``ticks - 1`` made
+        live = [b for b in brains if not team.nodes[b.name].stopped]
+        if all(b.finished for b in live):
+            break
+    timed = []
+    for b in brains:
+        cells = b.history[: ticks + 1] + [b.history[-1]] * (ticks + 1 - len(b.history))
+        timed.append(tuple((r, c, t) for t, (r, c) in enumerate(cells)))
+    live = [b for b in brains if not team.nodes[b.name].stopped]
+    return CbcaMessagesResult(
+        timed_paths=tuple(timed),
+        finished=all(b.finished for b in live),
+        ticks=ticks,
+        holds=sum(b.holds for b in brains),
+        traffic=team.traffic(),
     )

@@ -1,0 +1,293 @@
+"""CBCA over messages: one UGV's collision-avoidance brain with its own :class:`CbcaState`.
+
+The centralised :class:`mission.cbca.CbcaState` decides every agent's next cell from one shared
+picture. Here each UGV holds its own ``CbcaState`` (the team as it last heard of it) and only
+``CbcaShare`` messages travel. Ticks are ``tick_s`` of sim time; in tick ``k``:
+
+1. **Intend** (start of the tick). The agent puts each peer's latest share (its cell and intended
+   move) into its own state, runs :meth:`CbcaState.step` with its own cell (windowed A* repairs,
+   priorities, holds, aging: CBCA's rules, from mission.cbca), and takes its own next cell as its
+   *intention*.
+2. **Share.** It publishes ``CbcaShare(tick=k, cell, next_cell=intention, key, window)``, and
+   repeats it ``repeats`` times early in the tick (against loss). ``key`` is its priority for
+   this tick: (promoted after :data:`mission.cbca.PATIENCE` held ticks, planned ticks left,
+   -index); the larger keeps its move.
+3. **Decide** (at ``decide_frac`` of the tick). It moves to its intention only if, for every peer
+   that might be within :data:`mission.cbca.MIN_RADIUS` cells now (its last known cell, widened
+   by one cell per tick since), it holds that peer's tick-``k`` share, the intention is not the
+   peer's current cell, and where the two intended moves conflict (vertex, swap, cross:
+   :func:`move_conflict`) its key is the larger. Otherwise it holds its cell.
+
+Why no two UGVs ever share a cell (or swap, or cross): two robots that could collide in tick
+``k`` are within ``MIN_RADIUS`` cells, so each checks the other; a robot never enters a cell
+occupied at the tick's start, so a mover never hits a holder; two movers both hold each other's
+share of this tick and compare the same two keys, so at most one moves into a conflict. Lost or
+late shares only make robots hold (slower, never unsafe). A peer whose liveliness token went is
+a parked obstacle at its last known cells. The robot must carry out its decision within the
+tick (a grid-level assumption; the physics world brakes a robot whose agent died).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from mission.cbca import MIN_RADIUS, PATIENCE, CbcaState, move_conflict
+from mission.distributed import keys
+from mission.distributed.messages import CbcaShare, Message, NextCellCommand, RobotState
+from mission.distributed.node import Outbox
+from models.errors import InputError
+
+Cell = tuple[int, int]
+SUBTICKS = 10  # wake-ups per tick
+
+
+def _cheb(a: Cell, b: Cell) -> int:
+    return max(abs(a[0] - b[0]), abs(a[1] - b[1]))
+
+
+class CbcaAgent:
+    """The CBCA brain of UGV ``names[index]`` (see the module docstring).
+
+    ``blocked``: the (rows, cols) occupancy grid; ``path``: its planned cells from its start;
+    ``starts``: every UGV's start cell (index = position in ``names``); ``milestones``: its task
+    cells in order (default its last cell). ``tick_s``: sim seconds per tick; ``decide_frac``:
+    when in the tick it decides; ``repeats``: copies of each share, one per wake-up.
+    """
+
+    def __init__(
+        self,
+        index: int,
+        names: Sequence[str],
+        blocked: np.ndarray,
+        path: Sequence[Cell],
+        starts: Sequence[Cell],
+        *,
+        danger_radius: int,
+        window: int,
+        run: str,
+        milestones: Sequence[Cell] | None = None,
+        tick_s: float = 0.5,
+        decide_frac: float = 0.6,
+        repeats: int = 3,
+    ) -> None:
+        if len(starts) != len(names) or not 0 <= index < len(names):
+            raise InputError(f"{len(starts)} starts for {len(names)} UGVs, index {index}", field="cbca")
+        if not (tick_s > 0 and 0 < decide_frac < 1 and 1 <= repeats < decide_frac * SUBTICKS):
+            raise InputError(
+                f"tick_s {tick_s}, decide_frac {decide_frac}, repeats {repeats}: expected tick_s > 0, "
+                f"0 < decide_frac < 1 and 1 <= repeats < {SUBTICKS} * decide_frac",
+                field="cbca",
+            )
+        self.index = index
+        self.names = list(names)
+        self.name = self.names[index]
+        self.run = run
+        self.tick_s = float(tick_s)
+        self.period_s = self.tick_s / SUBTICKS
+        self.decide_at = round(decide_frac * SUBTICKS)
+        self.repeats = repeats
+        self.blocked = np.asarray(blocked, dtype=bool)
+        self.danger_radius, self.window = int(danger_radius), int(window)
+        probe = CbcaState(self.blocked, [path], danger_radius=danger_radius, window=window)  # checks the path
+        self.radius, self.share = probe.radius, probe.share
+        self.plan: list[Cell] = list(probe.plans[0])  # own cells from the current one on
+        self.todo: list[Cell] = [(int(r), int(c)) for r, c in milestones] if milestones else [self.plan[-1]]
+        self._pop_milestones()
+        start = self.plan[0]
+        self.cell: Cell = start
+        self.tick = -1  # the tick whose share was last made
+        self.intent: Cell = start
+        self.key: tuple[int, ...] = ()
+        self._next_plan: tuple[list[Cell], list[Cell]] = (self.plan, self.plan)  # (if it moves, if it holds)
+        self.latest: dict[int, CbcaShare] = {}  # peer index -> newest share
+        self.known: dict[int, tuple[int, Cell]] = {
+            j: (0, (int(r), int(c))) for j, (r, c) in enumerate(starts) if j != index
+        }  # peer -> (tick, cell) last known
+        self.dead: set[int] = set()
+        self.frozen: int | None = None  # planned ticks left when it first met a peer (CBCA's frozen key)
+        self.promoted = False
+        self.held_for = 0
+        self.holds = 0
+        self.history: list[Cell] = [start]  # cell at the start of each tick 0, 1, ...
+        self._decided = -1
+
+    # -- Brain --------------------------------------------------------------------------------------
+
+    def subscriptions(self) -> Sequence[str]:
+        """CBCA shares of every UGV, and this robot's state from the world."""
+        return (keys.cbca(self.run, "*"), keys.robot_state(self.run, self.name))
+
+    def start(self, now: float) -> Outbox:
+        """Nothing before the first tick."""
+        return self.wake(now)
+
+    def on_message(self, msg: Message, now: float) -> Outbox:
+        """Keep each peer's newest share; take the world's cell for this robot."""
+        if isinstance(msg, RobotState) and msg.robot == self.name:
+            self.cell = (int(msg.cell[0]), int(msg.cell[1]))
+        elif isinstance(msg, CbcaShare) and msg.sender in self.names and msg.sender != self.name:
+            j = self.names.index(msg.sender)
+            old = self.latest.get(j)
+            if old is None or msg.tick > old.tick:
+                self.latest[j] = msg
+                self.known[j] = (msg.tick, (int(msg.cell[0]), int(msg.cell[1])))
+        return []
+
+    def on_peer(self, name: str, alive: bool, now: float) -> Outbox:
+        """A UGV whose token went is parked where it was last heard of."""
+        if not alive and name in self.names and name != self.name:
+            self.dead.add(self.names.index(name))
+        return []
+
+    def wake(self, now: float) -> Outbox:
+        """Intend and share at the tick's start, repeat the share, decide at ``decide_frac``."""
+        sub = round(now / self.period_s)
+        k, phase = divmod(sub, SUBTICKS)
+        out: Outbox = []
+        if k > self.tick:
+            self._intend(k)
+            out.append(self._share(now))
+        elif phase < self.repeats:
+            out.append(self._share(now))
+        if phase >= self.decide_at and self._decided < k == self.tick:
+            out.append(self._decide(now))
+        return out
+
+    # -- the rules ---------------------------------------------------------------------------------
+
+    def _pop_milestones(self) -> None:
+        while self.todo and self.plan[0] == self.todo[0] and (len(self.todo) > 1 or len(self.plan) == 1):
+            self.todo.pop(0)
+
+    def _peer_plan(self, j: int) -> list[Cell]:
+        s = self.latest.get(j)
+        if s is None or j in self.dead:
+            return [self.known[j][1]]
+        return [self.known[j][1]] + [(int(r), int(c)) for r, c in s.window]
+
+    def _intend(self, k: int) -> None:
+        """Run CBCA on this agent's picture of the team and take its own next cell as the intention.
+
+        The picture is a fresh :class:`CbcaState` of this agent and the peers that may be within
+        reach, each peer's plan its last shared cell and window. Plans are padded with waits at
+        their end so that CbcaState's priority (longer remaining plan keeps) orders the agents as
+        their announced keys do: every agent then agrees on who yields to whom.
+        """
+        reach = self.radius + MIN_RADIUS
+        near = [
+            j
+            for j, (seen, last) in sorted(self.known.items())
+            if _cheb(self.cell, last) - (k - seen) <= reach
+        ]
+        contact = any(
+            _cheb(self.cell, self.known[j][1]) - (k - self.known[j][0]) <= self.radius
+            for j in near
+            if j not in self.dead
+        )
+        if not contact:
+            self.frozen, self.promoted, self.held_for = None, False, 0
+        elif self.frozen is None:
+            self.frozen = len(self.plan) - 1
+        if contact and self.held_for >= PATIENCE:
+            self.promoted, self.held_for = True, 0
+        remaining = len(self.plan) - 1
+        self.key = (int(self.promoted), self.frozen if self.frozen is not None else remaining, -self.index)
+        members, plans, keys_, used = [self.index], [list(self.plan)], [self.key], {self.plan[0], self.cell}
+        for j in near:
+            p = self._peer_plan(j)
+            if p[0] in used:
+                continue  # a stale picture puts it on a cell already taken: leave it to the filter
+            used.add(p[0])
+            s = self.latest.get(j)
+            members.append(j)
+            plans.append(p)
+            keys_.append(tuple(s.key) if s is not None and j not in self.dead else (0, 0, -j))
+        rank = {m: r for r, m in enumerate(sorted(range(len(members)), key=lambda i: keys_[i]))}
+        span = max(len(p) for p in plans) + 1
+        padded = [p + [p[-1]] * (span * (rank[i] + 1) - len(p) + 1) for i, p in enumerate(plans)]
+        todo = [list(self.todo) or [self.plan[-1]]] + [[p[-1]] for p in padded[1:]]
+        state = CbcaState(
+            self.blocked,
+            padded,
+            danger_radius=self.danger_radius,
+            window=self.window,
+            milestones=todo,
+            tick=k,
+        )
+        nxt = state.step({0: self.cell})
+        after = list(state.plans[0])
+        while len(after) > 1 and after[-1] == after[-2]:
+            after.pop()  # the padding
+        self.tick = k
+        self.intent = nxt[0] if _cheb(nxt[0], self.cell) <= 1 else self.cell
+        if self.intent == self.cell:
+            self.plan = after if after[0] == self.cell else [self.cell, *after]
+            self._next_plan = (self.plan, self.plan)
+        else:
+            self._next_plan = (after, [self.cell, *after])
+
+    def _share(self, now: float) -> tuple[str, CbcaShare]:
+        window = (
+            tuple(self.plan[1 : self.share + 1])
+            if self.intent == self.cell
+            else tuple(self._next_plan[0][: self.share])
+        )
+        msg = CbcaShare(
+            t=now,
+            sender=self.name,
+            tick=self.tick,
+            cell=self.cell,
+            next_cell=self.intent,
+            key=self.key,
+            window=window,
+        )
+        return keys.cbca(self.run, self.name), msg
+
+    def _may_move(self) -> bool:
+        k, cell, intent = self.tick, self.cell, self.intent
+        if intent == cell:
+            return False
+        for j, (seen, last) in self.known.items():
+            if j in self.dead:
+                s = self.latest.get(j)
+                parked = {last} | ({(int(s.next_cell[0]), int(s.next_cell[1]))} if s else set())
+                if intent in parked:
+                    return False
+                continue
+            if _cheb(cell, last) - (k - seen) > MIN_RADIUS:
+                continue  # cannot be within reach this tick
+            s = self.latest.get(j)
+            if s is None or s.tick != k:
+                return False  # might be near and unheard: hold
+            their = (int(s.cell[0]), int(s.cell[1]))
+            if intent == their:
+                return False
+            nxt = (int(s.next_cell[0]), int(s.next_cell[1]))
+            if move_conflict(cell, intent, their, nxt) is not None and tuple(s.key) > self.key:
+                return False
+        return True
+
+    def _decide(self, now: float) -> tuple[str, NextCellCommand]:
+        self._decided = self.tick
+        move = self._may_move()
+        nxt = self.intent if move else self.cell
+        if not move and self.intent != self.cell:
+            self.holds += 1
+            self.held_for += 1
+        else:
+            self.held_for = 0
+        self.cell = nxt
+        self.plan = self._next_plan[0] if move else self._next_plan[1]
+        self._pop_milestones()
+        self.history.append(nxt)
+        cmd = NextCellCommand(
+            t=now, sender=self.name, robot=self.name, tick=self.tick, cell=nxt, hold=not move
+        )
+        return keys.command(self.run, self.name), cmd
+
+    @property
+    def finished(self) -> bool:
+        """Its milestones are visited and it stands on its last cell."""
+        return not self.todo and len(self.plan) == 1 and self.cell == self.plan[0]
