@@ -131,3 +131,41 @@ def test_a_failed_agent_s_tasks_are_re_auctioned_and_done_by_the_others():
     assert set(held_before) - set(by_a1), "a1 held nothing undone at its death: nothing was re-auctioned"
     for t in set(held_before) - set(by_a1):
         assert done[t] != "a1"
+
+
+def test_the_same_brains_agree_over_zenoh_sessions_with_their_own_clocks():
+    import time
+
+    from mission.distributed.clock import ManualClock
+    from mission.distributed.network import NetworkModel
+    from mission.distributed.node import Node
+    from mission.distributed.zenoh_transport import ZenohTransport
+
+    agents, tasks, ref = _reference(TEAMS[3])
+    model = NetworkModel(NetworkSpec(latency_ms=20.0, jitter_ms=10.0, loss=0.2), seed=5)
+    first = None
+    nodes = []
+    try:
+        for a in agents:
+            z = ZenohTransport(a.name, connect=[first.endpoint] if first else [])
+            first = first or z
+            clock = ManualClock()
+            brain = IacaAgent(a, agents, tasks, euclidean, discount=0.97, run="zi", heartbeat_s=0.1)
+            nodes.append(Node(brain, model.wrap(z, clock), clock, run="zi"))
+        t0 = time.monotonic()
+        for n in nodes:
+            n.start()
+        while time.monotonic() - t0 < 30.0:
+            now = time.monotonic() - t0  # each participant's own clock follows wall time here
+            for n in nodes:
+                n.transport.poll()
+                n.clock.advance(now)
+            if all(n.brain.agreed_at is not None for n in nodes):
+                break
+            time.sleep(0.005)
+        bundles = {n.brain.name: n.brain.bundle_names() for n in nodes}
+        assert bundles == ref.bundles
+        assert all(n.brain.agreed_at is not None for n in nodes)
+    finally:
+        for n in nodes:
+            n.stop()

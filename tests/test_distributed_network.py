@@ -112,39 +112,19 @@ def test_parse_reads_every_key():
     assert spec.max_delay_s == pytest.approx(0.07)
 
 
-_SCENARIO = """\
-name = "net"
-seed = 3
-[terrain]
-source = "flat"
-cell_size = 1.0
-size = [20, 30]
-[comm]
-topology = "complete"
-loss = 0.3
-{extra}
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = [2.5, 3.5]
-[[agents]]
-name = "uav1"
-kind = "uav"
-start = [5.0, 5.0]
-[[tasks]]
-name = "t1"
-kind = "uav"
-position = [15.0, 15.0]
-"""
+def _scenario(extra: str) -> str:
+    from tests.test_scenario import BASE
+
+    return BASE.replace('topology = "complete"\n', 'topology = "complete"\nloss = 0.3\n' + extra + "\n")
 
 
 def test_the_scenario_loader_reads_comm_network_keys_and_names_the_line():
     from mission.scenario import parse_scenario
 
-    s = parse_scenario(_SCENARIO.format(extra="transport = 'zenoh'\nlatency_ms = 50\njitter_ms = 20"))
+    s = parse_scenario(_scenario("transport = 'zenoh'\nlatency_ms = 50\njitter_ms = 20"))
     assert s.comm.network == NetworkSpec("zenoh", 50.0, 20.0, 0.3)
-    assert parse_scenario(_SCENARIO.format(extra="")).comm.network == NetworkSpec(loss=0.3)
+    assert parse_scenario(_scenario("")).comm.network == NetworkSpec(loss=0.3)
     with pytest.raises(
-        ScenarioError, match=r"s.toml:11: comm.partitions\[0\]: unknown agent names \['ugv9'\]"
+        ScenarioError, match=r"s.toml:12: comm.partitions\[0\]: unknown agent names \['ugv9'\]"
     ):
-        parse_scenario(_SCENARIO.format(extra="\npartitions = [[1.0, 2.0, ['ugv9']]]"), "s.toml")
+        parse_scenario(_scenario("partitions = [[1.0, 2.0, ['ugv9']]]"), "s.toml")

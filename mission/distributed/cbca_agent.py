@@ -194,7 +194,8 @@ class CbcaAgent:
             self.promoted, self.held_for = True, 0
         remaining = len(self.plan) - 1
         self.key = (int(self.promoted), self.frozen if self.frozen is not None else remaining, -self.index)
-        members, plans, keys_, used = [self.index], [list(self.plan)], [self.key], {self.plan[0], self.cell}
+        members, plans, used = [self.index], [list(self.plan)], {self.plan[0], self.cell}
+        keys_: list[tuple[int, ...]] = [self.key]
         for j in near:
             p = self._peer_plan(j)
             if p[0] in used:

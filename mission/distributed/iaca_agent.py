@@ -196,7 +196,9 @@ class IacaAgent:
             (self.ids[n], r.bundle, r.bids, r.locked) for n, r in self.reports.items() if n in self.alive
         ]
         if include_self:
-            sources.append((self.me.id, tuple(self.tasks[j].id for j in self.bundle), self.bids, self.locked))
+            sources.append(
+                (self.me.id, tuple(self.tasks[j].id for j in self.bundle), tuple(self.bids), self.locked)
+            )
         for agent_id, bundle, bids, locked in sources:
             for p, (tid, b) in enumerate(zip(bundle, bids, strict=True)):
                 j = self.index.get(tid)

@@ -26,39 +26,47 @@ def _check(part: str, what: str) -> str:
     return part
 
 
+def _robot(run: str, robot: str, leaf: str) -> str:
+    return f"mps/{_check(run, 'run')}/robot/{_check(robot, 'robot')}/{leaf}"
+
+
+def _named(run: str, topic: str, name: str) -> str:
+    return f"mps/{_check(run, 'run')}/{topic}/{_check(name, topic)}"
+
+
 def robot_state(run: str, robot: str) -> str:
     """World -> agent: :class:`~mission.distributed.messages.RobotState` of ``robot``."""
-    return f"mps/{_check(run, 'run')}/robot/{_check(robot, 'robot')}/state"
+    return _robot(run, robot, "state")
 
 
 def lidar(run: str, robot: str) -> str:
     """World -> agent: :class:`~mission.distributed.messages.LidarScan` of ``robot``."""
-    return f"mps/{_check(run, 'run')}/robot/{_check(robot, 'robot')}/lidar"
+    return _robot(run, robot, "lidar")
 
 
 def command(run: str, robot: str) -> str:
     """Agent -> world: route and next-cell commands for ``robot``."""
-    return f"mps/{_check(run, 'run')}/robot/{_check(robot, 'robot')}/cmd"
+    return _robot(run, robot, "cmd")
 
 
 def iaca(run: str, agent: str) -> str:
     """Agent -> agents: :class:`~mission.distributed.messages.IacaBids` of ``agent``."""
-    return f"mps/{_check(run, 'run')}/iaca/{_check(agent, 'agent')}"
+    return _named(run, "iaca", agent)
 
 
 def cbca(run: str, agent: str) -> str:
     """Agent -> agents: :class:`~mission.distributed.messages.CbcaShare` of ``agent``."""
-    return f"mps/{_check(run, 'run')}/cbca/{_check(agent, 'agent')}"
+    return _named(run, "cbca", agent)
 
 
 def announce(run: str, participant: str) -> str:
     """Any -> all: :class:`~mission.distributed.messages.Alive` of ``participant``."""
-    return f"mps/{_check(run, 'run')}/announce/{_check(participant, 'participant')}"
+    return _named(run, "announce", participant)
 
 
 def alive(run: str, participant: str) -> str:
     """The liveliness token of ``participant`` (``*`` to watch them all)."""
-    return f"mps/{_check(run, 'run')}/alive/{_check(participant, 'participant')}"
+    return _named(run, "alive", participant)
 
 
 def last_chunk(key: str) -> str:

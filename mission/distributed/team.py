@@ -182,7 +182,7 @@ def run_cbca_over_messages(
     where it is).
     """
     names = [f"ugv{i}" for i in range(len(paths))]
-    starts = [tuple(p[0]) for p in paths]
+    starts = [(int(p[0][0]), int(p[0][1])) for p in paths]
     brains = [
         CbcaAgent(
             i,

@@ -14,6 +14,7 @@ not here: :class:`mission.distributed.network.ModelledTransport` wraps either tr
 
 from __future__ import annotations
 
+import functools
 import itertools
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -107,7 +108,7 @@ class LoopbackBus:
         now = self.clock.now()
         for ident, (_, expr, cb) in sorted(self._subs.items()):
             if keys.matches(expr, key):
-                self.clock.call_at(now, self._guarded(self._subs, ident, lambda cb=cb: cb(key, payload)))
+                self.clock.call_at(now, self._guarded(self._subs, ident, functools.partial(cb, key, payload)))
 
     @staticmethod
     def _guarded(table: dict, ident: int, fn: Callable[[], None]) -> Callable[[], None]:
@@ -121,7 +122,9 @@ class LoopbackBus:
         now = self.clock.now()
         for ident, (_, expr, cb) in sorted(self._watchers.items()):
             if keys.matches(expr, key):
-                self.clock.call_at(now, self._guarded(self._watchers, ident, lambda cb=cb: cb(key, alive)))
+                self.clock.call_at(
+                    now, self._guarded(self._watchers, ident, functools.partial(cb, key, alive))
+                )
 
 
 class LoopbackTransport(Transport):
@@ -170,7 +173,7 @@ class LoopbackTransport(Transport):
         for key in self.bus.tokens():
             if keys.matches(key_expr, key):
                 self.bus.clock.call_at(
-                    now, self.bus._guarded(self.bus._watchers, ident, lambda k=key: callback(k, True))
+                    now, self.bus._guarded(self.bus._watchers, ident, functools.partial(callback, key, True))
                 )
         h = _LoopHandle(self.bus._watchers, ident)
         self._handles.append(h)

@@ -1,0 +1,145 @@
+"""Benchmark the asynchronous consensus of mission/distributed over the loopback network model.
+
+``bench_iaca()`` runs :func:`mission.distributed.team.run_async_iaca` on seeded random teams (2
+to 8 agents, 0 to 20 tasks, as tests/test_iaca.py draws them) under three networks (ideal; 50 ms
++- 20 ms; 50 ms +- 20 ms with 30 % loss) and reports how often it ends at synchronous IACA's
+allocation, whether every task is held once, the consensus time (sim s) and, loss-free, its ratio
+to the bound (2 N + 4) L_max of docs/distributed.md, and the messages. ``bench_cbca()`` runs
+:func:`mission.distributed.team.run_cbca_over_messages` on the CBCA layouts with 4 and 6 UGVs on
+12 x 12 grids with the lossy network: executed conflicts, instances finished, and the ticks beside
+the centralised :func:`run_cbca`'s makespan.
+
+Run: ``.venv/bin/python -m scripts.bench_consensus [--teams 100] [--out out/bench_consensus.json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from mission.astar import astar  # noqa: E402
+from mission.bids import euclidean  # noqa: E402
+from mission.distributed.network import NetworkSpec  # noqa: E402
+from mission.distributed.team import run_async_iaca, run_cbca_over_messages  # noqa: E402
+from mission.iaca import run_iaca  # noqa: E402
+from tests.test_iaca import random_instance  # noqa: E402
+
+try:  # mission/cbca.py is being split (issue 13)
+    from mission.cbca_instances import make_instance
+    from mission.cbca_run import run_cbca
+    from mission.conflicts import executed_conflicts
+except ImportError:
+    from mission.cbca import executed_conflicts, make_instance, run_cbca
+
+NETWORKS = {
+    "ideal": NetworkSpec(),
+    "delay 50+-20 ms": NetworkSpec(latency_ms=50.0, jitter_ms=20.0),
+    "delay + 30 % loss": NetworkSpec(latency_ms=50.0, jitter_ms=20.0, loss=0.3),
+}
+
+
+def _stats(xs):
+    xs = sorted(xs)
+    if not xs:
+        return {}
+    return {
+        "median": statistics.median(xs),
+        "p95": xs[min(len(xs) - 1, int(0.95 * len(xs)))],
+        "max": xs[-1],
+    }
+
+
+def bench_iaca(n_teams: int) -> dict:
+    """Async IACA against synchronous IACA on ``n_teams`` seeded teams per network."""
+    seeds = [s for s in range(10 * n_teams) if len(random_instance(s, max_agents=8, max_tasks=20)[0]) >= 2]
+    seeds = seeds[:n_teams]
+    out = {}
+    for label, spec in NETWORKS.items():
+        same = once = 0
+        times, ratios, sent, lost = [], [], [], []
+        t0 = time.perf_counter()
+        for seed in seeds:
+            agents, tasks, graph, rng = random_instance(seed, max_agents=8, max_tasks=20)
+            ref = run_iaca(agents, tasks, euclidean, graph, discount=0.97, rng=rng)
+            hb = 0.25 if spec.loss > 0 else 1000.0  # loss-free: no heartbeats, the bound is on messages
+            res = run_async_iaca(
+                agents, tasks, euclidean, discount=0.97, spec=spec, seed=seed, until_s=30.0, heartbeat_s=hb
+            )
+            same += res.bundles == ref.bundles
+            once += all(len(v) == 1 for v in res.owners().values()) and res.agreed
+            if res.consensus_time_s is not None:
+                times.append(res.consensus_time_s)
+                n = sum(len(b) for b in res.bundles.values())
+                if spec.loss == 0 and spec.max_delay_s > 0:
+                    ratios.append(res.consensus_time_s / ((2 * n + 4) * spec.max_delay_s))
+            sent.append(res.traffic.sent)
+            lost.append(res.traffic.lost)
+        out[label] = {
+            "teams": len(seeds),
+            "same_allocation_as_sync": same,
+            "every_task_once_and_agreed": once,
+            "consensus_time_s": _stats(times),
+            "time_over_bound": _stats(ratios),
+            "messages_sent_mean": statistics.mean(sent),
+            "messages_lost_mean": statistics.mean(lost),
+            "wall_s": time.perf_counter() - t0,
+        }
+    return out
+
+
+def bench_cbca(seeds: int) -> dict:
+    """CBCA over messages with 30 % loss and 50 +- 20 ms on the four layouts, 4 and 6 UGVs."""
+    spec = NETWORKS["delay + 30 % loss"]
+    out = {}
+    for n_agents in (4, 6):
+        conflicts = finished = total = 0
+        ratio = []
+        for layout in ("open", "corridor", "crossing", "swap"):
+            for seed in range(seeds):
+                inst = make_instance(np.random.default_rng(seed), layout=layout, size=12, n_agents=n_agents)
+                paths = [
+                    astar(inst.blocked, s, g).cells for s, g in zip(inst.starts, inst.goals, strict=True)
+                ]
+                res = run_cbca_over_messages(
+                    inst.blocked, paths, danger_radius=3, window=5, spec=spec, seed=seed
+                )
+                ref = run_cbca(inst.blocked, paths, danger_radius=3, window=5)
+                total += 1
+                conflicts += len(executed_conflicts(res.timed_paths))
+                finished += res.finished
+                if res.finished and ref.success and ref.makespan > 0:
+                    ratio.append(res.ticks / ref.makespan)
+        out[f"{n_agents} UGVs"] = {
+            "instances": total,
+            "executed_conflicts": conflicts,
+            "finished": finished,
+            "ticks_over_centralised_makespan": _stats(ratio),
+        }
+    return out
+
+
+def main(argv=None) -> int:
+    """Run both benchmarks and write the JSON."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--teams", type=int, default=100)
+    ap.add_argument("--cbca-seeds", type=int, default=8)
+    ap.add_argument("--out", default="out/bench_consensus.json")
+    args = ap.parse_args(argv)
+    result = {"iaca": bench_iaca(args.teams), "cbca": bench_cbca(args.cbca_seeds)}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=2))
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
