@@ -26,7 +26,7 @@ def _reference(seed):
 def test_a_perfect_network_ends_at_the_synchronous_allocation_on_20_teams(spec):
     for seed in TEAMS:
         agents, tasks, ref = _reference(seed)
-        res = run_async_iaca(agents, tasks, euclidean, discount=0.97, spec=spec, seed=seed, until_s=10.0)
+        res = run_async_iaca(agents, tasks, euclidean, discount=0.97, spec=spec, seed=seed, until_s=4.0)
         assert res.bundles == ref.bundles, seed
         assert res.agreed and res.consensus_time_s is not None
         assert all(res.locked[a] == len(b) for a, b in res.bundles.items())  # everything agreed is locked

@@ -9,12 +9,17 @@ on its own claims and publishes them, time-stamped and versioned, in an ``IacaBi
    after the earlier ones (the same numbers synchronous IACA and the greedy auction see).
    ``version`` counts changes of the claims; every message also has a ``seq``, and a receiver
    keeps, per sender, the message with the highest ``seq`` (newer time stamps replace older).
-2. **Release** (on every arrival). Walking its bundle from the first unlocked task, the agent
-   drops the first task some live agent's latest claim outbids (higher bid; equal bids: lower
-   agent id), or that is locked by another agent or done, *and every task after it*: their bids
-   were made with that task ahead of them (CBBA's rule).
-3. **Extend.** It then appends, one at a time, its best task among those whose bid it would win
-   against every claim it knows (highest bid, lower task id on ties), until its bundle is full.
+2. **Rebuild** (on every new version of a peer, and on a failure). From its first unlocked
+   position on, the agent rebuilds its bundle greedily against the claims it knows: at each
+   position it takes its best task (highest bid, lower task id on ties) among those it would win
+   against every live agent's latest claim (higher bid; equal bids: lower agent id) and that no
+   other agent locked and nobody did, until its bundle is full or nothing is left. Where the
+   choice at a position differs from what it held there, that task and everything after it go
+   (their bids assumed it): CBBA's release rule, and also the re-choice CBBA lacks.
+3. **Only the greedy choice holds.** Unlike CBBA, an agent does not keep a task merely because
+   nobody outbid it: when a better task becomes winnable at some position, it switches. This
+   makes the allocation a function of the claims: a conflict-free state in which every bundle is
+   its owner's greedy choice is unique, and it is the sequential greedy auction's.
 4. **Re-broadcast on change.** It publishes when its claims changed, when it processed a new
    version of someone (its ``heard`` vector changed: an acknowledgement), and every
    ``heartbeat_s`` (so a lost message is repaired).
@@ -29,10 +34,12 @@ on its own claims and publishes them, time-stamped and versioned, in an ``IacaBi
    forgotten and its tasks return to the auction; tasks it reported done stay done.
 
 Equal to the synchronous reference: with bids that never rise as a bundle grows (``Bidder`` keeps
-them diminishing) this is CBBA's bundle construction with perfect knowledge of each agent's claim,
-which converges to the sequential greedy auction's allocation (Choi, Brunet and How 2009,
-"Consensus-based decentralized auctions for robust task allocation"), and so to IACA's
-(docs/allocation.md). Convergence is bounded in docs/distributed.md. During a partition no
+them diminishing), by induction on the greedy auction's picks, once its first ``k`` picks are
+held and known, every other claim on pick ``k + 1``'s task is at most its bid, so its agent takes
+it and keeps it; the allocation ends at the sequential greedy auction's, which is IACA's
+(docs/allocation.md; the argument follows Choi, Brunet and How 2009, "Consensus-based
+decentralized auctions for robust task allocation"). Convergence is bounded in
+docs/distributed.md. During a partition no
 agent can see agreement with the other side, so nothing new is locked until it heals; what was
 locked before goes on.
 """
@@ -106,7 +113,7 @@ class IacaAgent:
         self.dead: set[str] = set()
         self.agreed_at: float | None = None  # sim s: agreement first seen on the current view
         self.last_change_t = 0.0
-        self._bidder = self._fresh_bidder()
+        self._values: list[np.ndarray] = [self._fresh_bidder().values.copy()]  # bids after bundle[:p]
 
     # -- Brain --------------------------------------------------------------------------------------
 
@@ -131,7 +138,7 @@ class IacaAgent:
         if msg.sender in self.dead:
             return []
         acked = old is None or old.version != msg.version
-        changed = self._update(now)
+        changed = self._update(now) if acked else False  # same version, same claims
         if changed or acked:
             self.agreed_at = None
         locked = self._lock_on_agreement(now)
@@ -216,32 +223,40 @@ class IacaAgent:
         return out
 
     def _update(self, now: float) -> bool:
+        """Rebuild the unlocked part of the bundle greedily against the claims known now."""
         before = (list(self.bundle), list(self.bids))
         claims = self._claims()
-        done = self._done_anywhere()
-        mine = _Claim
-        for p in range(self.locked, len(self.bundle)):
-            j = self.bundle[p]
-            c = claims.get(j)
-            if j in done or (c is not None and _beats(c, mine(self.bids[p], self.me.id, False))):
-                del self.bundle[p:], self.bids[p:]
-                self._bidder = self._fresh_bidder()
-                break
-        every = np.ones(len(self.tasks), dtype=bool)
-        while not self._bidder.full:
-            values = self._bidder.values
-            mask = np.zeros(len(self.tasks), dtype=bool)
-            for j in range(len(self.tasks)):
-                if j in done or j in self.bundle or values[j] == -math.inf:
-                    continue
-                c = claims.get(j)
-                mask[j] = c is None or _beats(mine(float(values[j]), self.me.id, False), c)
-            j, b = self._bidder.best(mask)
+        n = len(self.tasks)
+        c_bid, c_id = np.full(n, -np.inf), np.full(n, np.iinfo(np.int64).max)
+        blocked = np.zeros(n, dtype=bool)  # locked by another agent, or done by anyone
+        for j, c in claims.items():
+            c_bid[j], c_id[j], blocked[j] = c.bid, c.agent_id, c.locked
+        for j in self._done_anywhere():
+            blocked[j] = True
+        limit = self.me.bundle_limit
+        p = self.locked
+        bidder: Bidder | None = None
+        while p < limit:  # walk the bundle while the greedy choice at each position is unchanged
+            v = self._values[p]
+            mask = ~blocked & (v > -np.inf) & ((v > c_bid) | ((v == c_bid) & (self.me.id < c_id)))
+            mask[self.bundle[:p]] = False
+            w = np.where(mask, v, -np.inf)
+            j = int(np.argmax(w)) if n else -1
+            j = j if j >= 0 and w[j] > -np.inf else -1
+            if p < len(self.bundle) and self.bundle[p] == j:
+                p += 1
+                continue
+            del self.bundle[p:], self.bids[p:], self._values[p + 1 :]
             if j < 0:
                 break
+            if bidder is None or len(bidder.bundle) != p:
+                bidder = self._fresh_bidder()
             self.bundle.append(j)
-            self.bids.append(b)
-            self._bidder.add(j, every)
+            self.bids.append(float(v[j]))
+            bidder.add(j, np.ones(n, dtype=bool))
+            self._values.append(bidder.values.copy())
+            p += 1
+        del self._values[len(self.bundle) + 1 :]
         changed = (self.bundle, self.bids) != before
         if changed:
             self.version += 1
