@@ -128,7 +128,7 @@ def _build(r: TomlReader, data: dict, base: Path, path: Path | None) -> Scenario
     agents = _agents(r, top.get("agents", []), terrain)
     tasks = _tasks(r, top.get("tasks", []), terrain)
     _check_team(r, agents, tasks)
-    check_comm_agents(r, comm, len(agents))
+    comm = check_comm_agents(r, comm, top.get("comm"), [ag.name for ag in agents])
     return Scenario(name, seed, terrain, obstacles, comm, allocation, avoidance, run, agents, tasks, path)
 
 

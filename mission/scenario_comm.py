@@ -7,27 +7,33 @@ are the names of :data:`mission.comm.TOPOLOGIES`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from mission.comm import TOPOLOGIES
+from mission.distributed.network import NETWORK_KEYS, NetworkSpec, parse_network
 from mission.toml_reader import TomlReader
 
 #: The keys of ``[comm]``.
-COMM_KEYS = {"topology", "edges", "loss"}
+COMM_KEYS = {"topology", "edges", "loss", *NETWORK_KEYS}
 
 
 @dataclass(frozen=True)
 class CommSpec:
-    """`[comm]`: the communication graph of the team and its message loss."""
+    """`[comm]`: the communication graph of the team, its message loss and the network model."""
 
     topology: str = "random"
     edges: tuple[tuple[int, int], ...] = ()
     loss: float = 0.0
+    network: NetworkSpec = field(default_factory=NetworkSpec)  # transport, latency, partitions...
 
 
 def read_comm(r: TomlReader, data: Any) -> CommSpec:
-    """The ``[comm]`` table ``data`` (None when absent) as a :class:`CommSpec`."""
+    """The ``[comm]`` table ``data`` (None when absent) as a :class:`CommSpec`.
+
+    The network model (:func:`mission.distributed.network.parse_network`) needs the team's names:
+    :func:`check_comm_agents` reads it.
+    """
     c = r.table(data, "comm", COMM_KEYS)
     comm = CommSpec(
         topology=r.name(c, "topology", "comm", "random", TOPOLOGIES),
@@ -47,8 +53,12 @@ def read_comm(r: TomlReader, data: Any) -> CommSpec:
     return comm
 
 
-def check_comm_agents(r: TomlReader, comm: CommSpec, n: int) -> None:
-    """Refuse edges that do not join two of the ``n`` agents, and an explicit graph that is not connected."""
+def check_comm_agents(r: TomlReader, comm: CommSpec, data: Any, names: list[str]) -> CommSpec:
+    """``comm`` with its network model read from ``data``, for the team ``names``.
+
+    Refuses edges that do not join two of the agents, and an explicit graph that is not connected.
+    """
+    n = len(names)
     for i, (ea, eb) in enumerate(comm.edges):
         if not (0 <= ea < n and 0 <= eb < n) or ea == eb:
             raise r.fail(
@@ -57,6 +67,8 @@ def check_comm_agents(r: TomlReader, comm: CommSpec, n: int) -> None:
             )
     if comm.topology == "explicit":
         _check_connected(r, n, comm.edges)
+    network = parse_network(r.table(data, "comm", COMM_KEYS), r.fail, loss=comm.loss, agent_names=names)
+    return replace(comm, network=network)
 
 
 def _check_connected(r: TomlReader, n: int, edges: tuple[tuple[int, int], ...]) -> None:
