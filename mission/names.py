@@ -43,57 +43,32 @@ class ControllerSpec:
     route: bool
     scenario: bool
     sensing: bool
-    learned: bool = False
+    learned: bool
+
+
+#: The words :func:`_controller` reads, one per boolean field of :class:`ControllerSpec`.
+TRAITS = ("policy", "route", "scenario", "sensing", "learned")
+
+
+def _controller(summary: str, traits: str) -> ControllerSpec:
+    """A spec whose flags are the words of ``traits`` (names of :data:`TRAITS`), the others False."""
+    words = set(traits.split())
+    if not words <= set(TRAITS):
+        raise ValueError(f"unknown controller traits {sorted(words - set(TRAITS))}; expected {TRAITS}")
+    return ControllerSpec(summary, **{t: t in words for t in TRAITS})
 
 
 #: Every controller, in the order ``mps validate`` seeds them.
 CONTROLLERS: Registry[ControllerSpec] = Registry(
     "controller",
     {
-        "astar": ControllerSpec(
-            "A* over the cost grid (the oracle on the true tau grid in validate)",
-            policy=True,
-            route=True,
-            scenario=True,
-            sensing=False,
-        ),
-        "a2c": ControllerSpec(
-            "the shipped A2C policy",
-            policy=True,
-            route=False,
-            scenario=True,
-            sensing=True,
-            learned=True,
-        ),
-        "dqn": ControllerSpec(
-            "the shipped DQN policy",
-            policy=True,
-            route=False,
-            scenario=True,
-            sensing=True,
-            learned=True,
-        ),
-        "q": ControllerSpec(
-            "the shipped tabular Q policy",
-            policy=True,
-            route=False,
-            scenario=True,
-            sensing=True,
-            learned=True,
-        ),
-        "ga": ControllerSpec(
-            "the GA local planner's walk (thesis 3.3)", policy=False, route=True, scenario=True, sensing=True
-        ),
-        "greedy": ControllerSpec(
-            "the greedy baseline (best tau toward the subgoal)",
-            policy=True,
-            route=False,
-            scenario=False,
-            sensing=False,
-        ),
-        "random": ControllerSpec(
-            "the uniform random baseline", policy=True, route=False, scenario=False, sensing=False
-        ),
+        "astar": _controller("A* on the cost grid (validate: the true-tau oracle)", "policy route scenario"),
+        "a2c": _controller("the shipped A2C policy", "policy scenario sensing learned"),
+        "dqn": _controller("the shipped DQN policy", "policy scenario sensing learned"),
+        "q": _controller("the shipped tabular Q policy", "policy scenario sensing learned"),
+        "ga": _controller("the GA local planner's walk (thesis 3.3)", "route scenario sensing"),
+        "greedy": _controller("the greedy baseline (best tau toward the subgoal)", "policy"),
+        "random": _controller("the uniform random baseline", "policy"),
     },
     field="controller",
 )

@@ -84,12 +84,18 @@ class RunSpec:
 
 
 @dataclass(frozen=True)
-class AgentSpec:
-    """One `[[agents]]` entry; ``id`` is its index in the file."""
+class EntrySpec:
+    """What an `[[agents]]` and a `[[tasks]]` entry share: ``id`` (its index in the file), name, kind."""
 
     id: int
     name: str
     kind: str
+
+
+@dataclass(frozen=True)
+class AgentSpec(EntrySpec):
+    """One `[[agents]]` entry (``kind``: ``ugv`` or ``uav``)."""
+
     start: tuple[float, float]
     speed: float = 1.0
     bundle_limit: int = 3
@@ -100,12 +106,9 @@ class AgentSpec:
 
 
 @dataclass(frozen=True)
-class TaskSpec:
-    """One `[[tasks]]` entry; ``id`` is its index in the file."""
+class TaskSpec(EntrySpec):
+    """One `[[tasks]]` entry (``kind``: ``ugv``, ``uav`` or ``any``)."""
 
-    id: int
-    name: str
-    kind: str
     position: tuple[float, float]
     profit: float = 100.0
     radius: float = 1.0

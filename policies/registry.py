@@ -35,4 +35,3 @@ def register_envs() -> None:
                 kwargs={"variant": variant},
                 disable_env_checker=True,
             )
-

@@ -5,7 +5,8 @@ in ``mps --help``, the second paragraph of its docstring the description of ``mp
 ``add_arguments(parser)`` adds its arguments and ``run(args)`` runs it, returning an exit status. (A
 module may instead define ``register(subparsers)`` that adds its parser and sets ``func`` itself.)
 Exit 0 on success, 2 on bad input (one readable line on stderr), 1 on a failure during the run, 130 on
-SIGINT or SIGTERM at any moment (models.signals; one line); ``--debug`` shows the traceback. ``args.command_line`` is the command as typed (for manifests).
+SIGINT or SIGTERM at any moment (models.signals; one line); ``--debug`` shows the traceback.
+``args.command_line`` is the command as typed (for manifests).
 """
 
 from __future__ import annotations

@@ -17,6 +17,7 @@ from mission.names import (
     learned_controllers,
     route_controllers,
     scenario_controllers,
+    sensing_controllers,
 )
 from mission.sampling import ESTIMATORS
 from models.errors import InputError, MpsError, PlanningError, ScenarioError
@@ -78,6 +79,7 @@ def test_controller_order_is_the_validate_seeding_order():
     assert scenario_controllers() == ("astar", "a2c", "dqn", "q", "ga")
     assert route_controllers() == {"astar", "ga"}
     assert set(learned_controllers()) == {"q", "dqn", "a2c"}
+    assert sensing_controllers() == ("a2c", "dqn", "q", "ga")  # refused with --no-lidar (sim.episode)
 
 
 def test_every_policy_is_a_policy_controller_and_back():
