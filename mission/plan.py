@@ -49,12 +49,12 @@ from mission.comm import CommGraph, make_comm_graph
 from mission.grid import Grid, build_grid, cell_of, center_of, check_placements
 from mission.iaca import IacaResult, run_iaca
 from mission.legs import LegPlanner, bresenham, polyline_m
+from mission.names import UGV_ESTIMATORS
 from mission.scenario import Scenario, scenario_error
 from models.errors import PlanningError, TerrainError
 from models.terrain import Terrain
 
 Cell = tuple[int, int]
-UGV_ESTIMATORS = ("rrtstar", "prm", "dijkstra")
 
 
 @dataclass(frozen=True)
@@ -134,8 +134,7 @@ class UgvEstimator:
     """
 
     def __init__(self, grid: Grid, name: str, *, budget_s: float, seed: int) -> None:
-        if name not in UGV_ESTIMATORS:
-            raise PlanningError(f"unknown UGV estimator {name!r}; expected one of {UGV_ESTIMATORS}")
+        UGV_ESTIMATORS.check(name)
         self.grid, self.name, self.budget_s, self.seed = grid, name, float(budget_s), int(seed)
         self._fields: dict[Cell, np.ndarray] = {}
         self._cache: dict[tuple[int, float, float, int], float] = {}

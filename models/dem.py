@@ -25,15 +25,13 @@ from models.dem_numpy import read_npy, read_npz
 from models.dem_read import NativeGrid, positive_m, read_envi, read_geotiff
 from models.dem_resample import crop_offset_m, sample_terrain
 from models.errors import TerrainError
+from models.sources import DEM_SUFFIXES
 from models.terrain import Terrain, flat, procedural
 
-NAMED_SOURCES = ("builtin", "flat", "procedural")
-DEM_SUFFIXES = (".tif", ".tiff", ".bil", ".hdr", ".npy", ".npz")
 __all__ = [
     "DEFAULT_MAX_HOLE_CELLS",
     "DEFAULT_MAX_HOLE_FRACTION",
     "DEM_SUFFIXES",
-    "NAMED_SOURCES",
     "load_dem",
     "read_native",
     "terrain_from_source",
