@@ -298,19 +298,7 @@ def _execute(
 
     def summarise() -> dict[str, Any]:
         wall = shell.wall_s()
-        summary = mission_summary(
-            scenario,
-            plan,
-            task,
-            world,
-            shell.stop_reason,
-            shell.interrupted,
-            shell.failure,
-            wall,
-            shell.frames,
-            opts,
-            timer,
-        )
+        summary = mission_summary(scenario, plan, task, world, shell.outcome(wall), opts, timer)
         summary["timing_s"]["total"] = round(wall, 3)
         video = shell.video
         if video is not None:  # the render process (in parallel): wall s drawing, CPU s by part

@@ -2,8 +2,7 @@
 
 API::
 
-    summary = mission_summary(scenario, plan, task, world, stop_reason, interrupted, failure, wall,
-                              frames, opts, timer)
+    summary = mission_summary(scenario, plan, task, world, shell.outcome(wall), opts, timer)
     draw_map(mission.plot.plan_figure(plan), plan, task, trails, path)   # the plan with the executed trails
 """
 
@@ -29,15 +28,15 @@ def mission_summary(
     plan: Any,
     task: MissionTask,
     world: World,
-    stop_reason: str | None,
-    interrupted: bool,
-    failure: str | None,
-    wall: float,
-    frames: int,
+    outcome: dict[str, Any],
     opts: RunOptions,
     timer: SectionTimer,
 ) -> dict[str, Any]:
-    """summary.json of ``mps run`` (SCENARIO.md's fields, then the extras of docs/run.md)."""
+    """summary.json of ``mps run`` (SCENARIO.md's fields, then the extras of docs/run.md).
+
+    ``outcome``: the fields every run has (sim.run_loop.RunShell.outcome: how the run ended, sim and
+    wall time, video frames).
+    """
     sim_t = world.time_s
     mission_t = task.mission_time_s if task.mission_time_s is not None else sim_t
     # what drove each robot: a UGV's scenario controller; a UAV flies straight legs
@@ -73,17 +72,14 @@ def mission_summary(
         "tasks_total": len(scenario.tasks),
         "tasks_completed": done,
         "mission_time_s": round(mission_t, 3),
-        "wall_time_s": round(wall, 3),
         "allocation": {n: list(ap.bundle) for n, ap in plan.agents.items() if ap.bundle},
         "reruns": plan_reruns + task.sa_reruns,
         "min_ugv_separation_m": round_or_none(task.min_ugv_separation_m),
         "agents": agents,
         # extras (docs/run.md)
         "command": "run",
-        "success": done == len(scenario.tasks) and not interrupted and failure is None,
-        "stop_reason": stop_reason,
-        "interrupted": interrupted,
-        "failure": failure,
+        "success": done == len(scenario.tasks) and not outcome["interrupted"] and outcome["failure"] is None,
+        **outcome,
         "failures": failures,
         "unassigned": sorted(set(task.unassigned) - set(task.done_at)),
         "tasks": {
@@ -103,9 +99,6 @@ def mission_summary(
             "overrides": task.policy_overrides,
         },
         "mission_tick_s": round(task.tick_s, 4),
-        "sim_time_s": round(sim_t, 4),
-        "real_time_factor": round(sim_t / wall, 3) if wall > 0 else None,
-        "video_frames": frames,
         "render": opts.render,
         "timing_s": {k: round(v, 3) for k, v in timer.seconds.items()},
         "terrain": terrain_entry(world.terrain),
