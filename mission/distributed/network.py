@@ -85,8 +85,9 @@ def parse_network(
 ) -> NetworkSpec:
     """Read the network keys of a `[comm]` ``table``; ``fail(key, message)`` makes the error raised.
 
-    ``loss`` is the already-checked ``comm.loss``; ``agent_names`` the team (partition names must
-    be agents). Every bad value raises ``fail`` naming the key, the value and the expectation.
+    ``loss`` is the already-checked ``comm.loss``; ``agent_names`` the team, when known (partition
+    names must be agents; else check them later with :func:`check_partition_names`). Every bad
+    value raises ``fail`` naming the key, the value and the expectation.
     """
 
     def number(key: str, default: float, hi: float | None = None) -> float:
@@ -121,12 +122,10 @@ def parse_network(
         t0, t1 = float(p[0]), float(p[1])
         if not (math.isfinite(t0) and math.isfinite(t1) and 0.0 <= t0 < t1):
             raise fail(key, f"expected 0 <= t0 < t1 (finite seconds), got t0 {p[0]!r}, t1 {p[1]!r}")
-        unknown = sorted(set(p[2]) - names) if names else []
-        if unknown or not p[2]:
-            what = f"unknown agent names {unknown}" if unknown else "no names"
-            raise fail(key, f"{what}; expected names of agents {sorted(names)}")
+        if not p[2]:
+            raise fail(key, "no names; expected the names of the agents cut off")
         parts.append(Partition(t0, t1, frozenset(p[2])))
-    return NetworkSpec(
+    spec = NetworkSpec(
         transport=transport,
         latency_ms=latency,
         jitter_ms=jitter,
@@ -134,6 +133,22 @@ def parse_network(
         bandwidth_kbps=number("bandwidth_kbps", 0.0),
         partitions=tuple(parts),
     )
+    if names:
+        check_partition_names(spec, agent_names, fail)
+    return spec
+
+
+def check_partition_names(
+    spec: NetworkSpec, agent_names: Sequence[str], fail: Callable[[str, str], Exception]
+) -> None:
+    """Refuse a partition naming someone who is not one of ``agent_names``."""
+    for k, p in enumerate(spec.partitions):
+        unknown = sorted(p.names - set(agent_names))
+        if unknown:
+            raise fail(
+                f"comm.partitions[{k}]",
+                f"unknown agent names {unknown}; expected names of agents {sorted(agent_names)}",
+            )
 
 
 @dataclass
