@@ -7,9 +7,10 @@ allocation, whether every task is held once, the consensus time (sim s) and, los
 to the bound (2 N + 4) L_max of docs/distributed.md, and the messages. ``bench_cbca()`` runs
 :func:`mission.distributed.team.run_cbca_over_messages` on the CBCA layouts with 4 and 6 UGVs on
 12 x 12 grids with the lossy network: executed conflicts, instances finished, and the ticks beside
-the centralised :func:`run_cbca`'s makespan.
+the centralised :func:`run_cbca`'s makespan. ``bench_large()``: 16 agents on 48 tasks under loss.
 
-Run: ``.venv/bin/python -m scripts.bench_consensus [--teams 100] [--out out/bench_consensus.json]``.
+Run: ``.venv/bin/python -m scripts.bench_consensus [--teams 100] [--only iaca|cbca|large]
+[--out out/bench_consensus.json]``.
 """
 
 from __future__ import annotations
@@ -127,14 +128,48 @@ def bench_cbca(seeds: int) -> dict:
     return out
 
 
+def bench_large() -> dict:
+    """16 agents (8 UAV, 8 UGV, bundles of 3) on 48 tasks, 50 +- 20 ms and 30 % loss, seed 1."""
+    from mission.bids import BidAgent, BidTask
+    from mission.comm import make_comm_graph
+
+    rng = np.random.default_rng(0)
+    agents = [
+        BidAgent(i, f"a{i}", "uav" if i < 8 else "ugv", tuple(rng.uniform(0, 100, 2)), 1.0, 3)
+        for i in range(16)
+    ]
+    kinds = ["uav", "ugv", "any"]
+    tasks = [BidTask(j, f"t{j}", kinds[j % 3], tuple(rng.uniform(0, 100, 2)), 100.0) for j in range(48)]
+    t0 = time.perf_counter()
+    graph = make_comm_graph("complete", 16, rng=rng)
+    ref = run_iaca(agents, tasks, euclidean, graph, discount=0.97, rng=rng)
+    t1 = time.perf_counter()
+    spec = NETWORKS["delay + 30 % loss"]
+    res = run_async_iaca(agents, tasks, euclidean, discount=0.97, spec=spec, seed=1, until_s=10.0)
+    t2 = time.perf_counter()
+    return {
+        "same_allocation_as_sync": res.bundles == ref.bundles,
+        "consensus_time_s": res.consensus_time_s,
+        "traffic": res.traffic.as_dict(),
+        "wall_s_sync_iaca": t1 - t0,
+        "wall_s_async_10_sim_s": t2 - t1,
+    }
+
+
 def main(argv=None) -> int:
     """Run both benchmarks and write the JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--teams", type=int, default=100)
     ap.add_argument("--cbca-seeds", type=int, default=8)
+    ap.add_argument("--only", choices=["iaca", "cbca", "large"], help="run one part")
     ap.add_argument("--out", default="out/bench_consensus.json")
     args = ap.parse_args(argv)
-    result = {"iaca": bench_iaca(args.teams), "cbca": bench_cbca(args.cbca_seeds)}
+    parts = {
+        "iaca": lambda: bench_iaca(args.teams),
+        "cbca": lambda: bench_cbca(args.cbca_seeds),
+        "large": bench_large,
+    }
+    result = {k: f() for k, f in parts.items() if args.only in (None, k)}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
