@@ -18,28 +18,30 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
 
 from mission.astar import astar  # noqa: E402
 from mission.bids import euclidean  # noqa: E402
+from mission.cbca_instances import make_instance  # noqa: E402
+from mission.cbca_run import run_cbca  # noqa: E402
+from mission.conflicts import executed_conflicts  # noqa: E402
 from mission.distributed.network import NetworkSpec  # noqa: E402
 from mission.distributed.team import run_async_iaca, run_cbca_over_messages  # noqa: E402
 from mission.iaca import run_iaca  # noqa: E402
-from tests.test_iaca import random_instance  # noqa: E402
+from mission.random_teams import random_team  # noqa: E402
 
-try:  # mission/cbca.py is being split (issue 13)
-    from mission.cbca_instances import make_instance
-    from mission.cbca_run import run_cbca
-    from mission.conflicts import executed_conflicts
-except ImportError:
-    from mission.cbca import executed_conflicts, make_instance, run_cbca
+
+def random_instance(seed: int, max_agents: int, max_tasks: int):
+    """The team of tests/test_iaca.py's ``random_instance(seed, ...)`` (same draws, same order)."""
+    rng = np.random.default_rng(seed)
+    agents, tasks, graph = random_team(rng, agents=(1, max_agents), tasks=(0, max_tasks), tile_m=60.0)
+    return agents, tasks, graph, rng
+
 
 NETWORKS = {
     "ideal": NetworkSpec(),

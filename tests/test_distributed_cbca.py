@@ -8,14 +8,10 @@ import numpy as np
 import pytest
 
 from mission.astar import astar
+from mission.cbca_instances import make_instance
+from mission.conflicts import executed_conflicts
 from mission.distributed.network import NetworkSpec
 from mission.distributed.team import run_cbca_over_messages
-
-try:  # mission/cbca.py is being split (issue 13); either home works
-    from mission.cbca_instances import make_instance
-    from mission.conflicts import executed_conflicts
-except ImportError:
-    from mission.cbca import executed_conflicts, make_instance
 
 LOSSY = NetworkSpec(latency_ms=50.0, jitter_ms=20.0, loss=0.3)
 
