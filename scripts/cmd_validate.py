@@ -66,6 +66,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FILE",
         help="JSON of the UGV's measured limits for the grid twin (default: mission.robot_limits)",
     )
+    p.add_argument(
+        "--route-cells",
+        type=int,
+        default=1,
+        metavar="K",
+        help="a policy's look-ahead: it stays K chosen cells ahead and the follower drives them as one "
+        "route (default 1: one cell at a time, the thesis's execution)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (checked before any drive)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -102,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
         speed_mps=args.speed,
         weights=_weights(args.weights),
         robot=robot,
+        route_cells=args.route_cells,
     )
     load_controllers(args.controller, cfg)  # a missing weights file fails before any drive
     total = len(args.dem) * args.episodes * len(args.controller)

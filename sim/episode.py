@@ -214,16 +214,6 @@ def _load_policies(scenario: Scenario) -> dict[str, Any]:
         for a in scenario.agents
         if a.kind == "ugv" and a.controller in POLICY_CONTROLLERS
     }
-    for name, pol in out.items():
-        # the mission runner builds eq. 3.20's state (sim/mission_task.py); a patch-state model
-        # (the shipped DQN) runs in mps eval / mps validate only, until the runner builds that state too
-        variant = getattr(pol, "variant", "thesis")
-        if variant != "thesis":
-            raise InputError(
-                f"UGV {name!r}: the {pol.name} weights read the {variant!r} state; mps run feeds "
-                "policies the thesis state (eq. 3.20); expected a2c, q or thesis-state weights",
-                field="controller",
-            )
     return out
 
 

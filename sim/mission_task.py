@@ -59,7 +59,7 @@ from mission.cbca import CbcaState
 from mission.grid import center_of
 from mission.live import LiveAgent, polyline_length, reauction, route_gap, ugv_route
 from mission.plan import LegPlanner, Plan
-from models.errors import PlanningError
+from models.errors import InputError, PlanningError
 from sim.run_common import TIP_LIMIT_DEG
 
 if TYPE_CHECKING:
@@ -254,6 +254,7 @@ class MissionTask:
         self.sensors = dict(sensors or {})
         self.policies = dict(policies or {})
         self.policy_target: dict[str, tuple[float, float] | None] = dict.fromkeys(self.policies)
+        self.policy_last_action: dict[str, int | None] = dict.fromkeys(self.policies)  # the patch state's
         self.policy_decisions = 0
         self.policy_overrides = 0
         self.legs = LegPlanner(plan.grid)
@@ -597,9 +598,42 @@ class MissionTask:
             cell, blocked=self.grid.blocked, obstacle=OBSTACLE_OBS, unknown=self.cfg.unknown_tau
         )
 
+    def _policy_observation(self, name: str, cell: Cell, variant: str) -> np.ndarray:
+        """The policy's state at ``cell`` from the UGV's sensing: eq. 3.20 (``thesis``) or ``patch``.
+
+        The subgoal is on the agent's approximate path (:meth:`_subgoal`), the goal is its next task;
+        the ``patch`` window is the sensed tau around the cell (blocked and off-grid -1, unsensed
+        ``unknown_tau``), its distances scaled by the subgoal look-ahead and the grid's side as in
+        training (policies.env.patch_observation).
+        """
+        from policies.env import OBSTACLE_OBS, patch_observation, thesis_observation
+
+        sx, sy = self._subgoal(name, cell)
+        cx, cy = center_of(cell[0], cell[1], self.grid.cell_size)
+        if variant == "thesis":
+            return thesis_observation(math.atan2(sy - cy, sx - cx), self._tau8(name, cell))
+        if variant != "patch":
+            raise InputError(f"UGV {name!r}: mps run reads the thesis or patch state, not {variant!r}")
+        cs = self.grid.cell_size
+        gx, gy = self.tasks[self.agents[name].bundle[0]].position
+        goal_d = math.hypot(gx - cx, gy - cy) / cs
+        window = self.sensors[name].tau_window(
+            cell, 2, blocked=self.grid.blocked, obstacle=OBSTACLE_OBS, unknown=self.cfg.unknown_tau
+        )
+        return patch_observation(
+            math.atan2(sy - cy, sx - cx),
+            math.hypot(sx - cx, sy - cy) / cs,
+            math.atan2(gy - cy, gx - cx) if goal_d > 0 else 0.0,
+            goal_d,
+            window,
+            self.policy_last_action.get(name),
+            lookahead_cells=self.cfg.policy_lookahead_cells,
+            size=max(self.grid.shape),
+        )
+
     def _policy_move(self, world: World, name: str, pose: Any) -> None:
         """Ask the policy for the next cell once the robot has reached the last one it was sent to."""
-        from policies.env import thesis_observation
+        from policies.grid4 import MOVES
 
         target = self.policy_target.get(name)
         x, y = float(pose.position[0]), float(pose.position[1])
@@ -620,10 +654,9 @@ class MissionTask:
             self.policy_target[name] = (tx, ty)
             self.followers[name].set_route([(tx, ty)])
             return
-        sx, sy = self._subgoal(name, cell)
-        cx, cy = center_of(cell[0], cell[1], self.grid.cell_size)
-        obs = thesis_observation(math.atan2(sy - cy, sx - cx), self._tau8(name, cell))
-        nxt = self.policies[name].next_cell(obs, cell, deterministic=True)
+        action = driver.act(self._policy_observation(name, cell, driver.variant), deterministic=True)
+        self.policy_last_action[name] = action
+        nxt = (cell[0] + MOVES[action][0], cell[1] + MOVES[action][1])
         self.policy_decisions += 1
         rows, cols = self.grid.shape
         if not (0 <= nxt[0] < rows and 0 <= nxt[1] < cols) or self.grid.blocked[nxt]:

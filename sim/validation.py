@@ -119,6 +119,8 @@ class ValidationConfig:
             controllers, ``speed_mps`` there is ignored in favour of ``speed_mps`` here).
         weights: controller name -> weights file for the learned ones (default: the shipped weights).
         robot: the physics UGV's measured limits the grid twin predicts with (mission.robot_limits).
+        route_cells: a policy's look-ahead, cells: it stays this many chosen cells ahead of the robot
+            and the follower drives them as one route (1 = the thesis's one cell at a time).
     """
 
     size: int = 30
@@ -137,6 +139,7 @@ class ValidationConfig:
     limits: TrialLimits = field(default_factory=lambda: TrialLimits(stuck_s=10.0, max_time_s=300.0))
     weights: tuple[tuple[str, str], ...] = ()
     robot: RobotLimits = field(default_factory=RobotLimits)
+    route_cells: int = 1
 
     def __post_init__(self) -> None:
         if isinstance(self.size, bool) or not isinstance(self.size, int) or self.size < 5:
@@ -153,6 +156,9 @@ class ValidationConfig:
             raise InputError(
                 f"expected a fraction in [0, 0.6), got {self.obstacle_fraction!r}", field="obstacle_fraction"
             )
+        k = self.route_cells
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise InputError(f"expected an integer >= 1 cells, got {self.route_cells!r}", field="route_cells")
         if not isinstance(self.pad_cells, int) or self.pad_cells < 2:
             raise InputError(f"expected an integer >= 2 cells, got {self.pad_cells!r}", field="pad_cells")
         for name, _ in self.weights:
@@ -462,8 +468,21 @@ def _observation(drive: _Drive, env: TerrainNavEnv, policy: Policy, stats: dict)
     return thesis_observation(env.subgoal_angle(), tau8)
 
 
-def drive_policy(episode: Episode, policy: Policy, cfg: ValidationConfig, rng: np.random.Generator) -> dict:
-    """Drive a per-cell policy on the physics UGV (module docstring); returns the physics record."""
+def drive_policy(
+    episode: Episode,
+    policy: Policy,
+    cfg: ValidationConfig,
+    rng: np.random.Generator,
+    *,
+    route_cells: int | None = None,
+) -> dict:
+    """Drive a per-cell policy on the physics UGV (module docstring); returns the physics record.
+
+    The policy stays ``route_cells`` (default ``cfg.route_cells``) cells ahead of the robot: the cells
+    it chose and the robot has not reached yet go to the follower as one route, and each cell the
+    robot reaches (passed on the route, or within ``cfg.reach_m``) lets the policy choose one more.
+    1 is the thesis's execution, one cell at a time.
+    """
     env = TerrainNavEnv(
         nav_config(
             episode.source,
@@ -478,32 +497,57 @@ def drive_policy(episode: Episode, policy: Policy, cfg: ValidationConfig, rng: n
     lay = env.active_layout
     if (lay.start, lay.goal) != (episode.layout.start, episode.layout.goal):
         raise InputError(f"lockstep env drew another episode for seed {episode.seed}", field="episode")
-    drive = _Drive(episode, cfg, rng, env.subgoal_xy())
-    drive.settle()
     limit = env.config.step_limit
     time_limit = limit * cfg.s_per_cell
     stats = {"readings": 0, "unknown": 0, "abs_err": 0.0, "known": 0}
-    waypoints = [drive.xy_of(lay.start)]
-    goal_xy = drive.xy_of(lay.goal)
-    target: tuple[float, float] | None = None
+    horizon = route_cells if route_cells is not None else cfg.route_cells
+    pending: list[tuple[float, float]] = []  # cells the policy chose that the robot has not reached
     bumps = 0
+
+    def choose(drive: _Drive) -> bool:
+        """Let the policy choose cells until it is ``horizon`` ahead (or done); True if it chose any."""
+        nonlocal bumps
+        chose = False
+        while len(pending) < horizon and env.cell != lay.goal and env.steps < limit:
+            obs = _observation(drive, env, policy, stats)
+            before = env.cell
+            env.step(policy.act(obs, deterministic=True, rng=rng))
+            if env.cell == before:
+                bumps += 1
+                continue
+            pending.append(drive.xy_of(env.cell))
+            chose = True
+        return chose
+
+    # the first choice from a scan where the robot stands (the LiDAR sees all round); then the robot
+    # stands facing its first chosen cell, as a route driver faces its first waypoint
+    drive = _Drive(episode, cfg, rng, env.subgoal_xy())
+    drive.sensor.update(rng)
+    choose(drive)
+    if pending:
+        drive = _Drive(episode, cfg, rng, pending[0])
+    drive.settle()
+    waypoints = [drive.xy_of(lay.start), *pending]
+    goal_xy = drive.xy_of(lay.goal)
     outcome = detail = None
     try:
+        if pending:
+            drive.new_route(list(pending))
         while outcome is None:
             x, y = drive._last
-            if target is None or math.hypot(target[0] - x, target[1] - y) <= cfg.reach_m:
-                if env.steps >= limit:
-                    outcome, detail = "step_limit", f"{limit} decisions without reaching the goal"
-                    break
-                obs = _observation(drive, env, policy, stats)
-                before = env.cell
-                env.step(policy.act(obs, deterministic=True, rng=rng))
-                if env.cell == before:
-                    bumps += 1
-                    continue
-                target = drive.xy_of(env.cell)
-                waypoints.append(target)
-                drive.new_route([target])
+            passed = [w.index for w in drive.follower.passed_waypoints] if pending else []
+            done = max(passed) + 1 if passed else 0
+            while done < len(pending) and math.dist(pending[done], (x, y)) <= cfg.reach_m:
+                done += 1
+            del pending[:done]
+            n = len(pending)
+            if choose(drive):
+                waypoints.extend(pending[n:])
+            if not pending and env.steps >= limit:
+                outcome, detail = "step_limit", f"{limit} decisions without reaching the goal"
+                break
+            if (done or len(pending) > n) and pending:
+                drive.new_route(list(pending))
             drive.tick()
             if drive.at_goal(goal_xy):
                 outcome, detail = "success", f"goal reached after {drive.world.time_s - drive.t0:.1f} s"
@@ -520,7 +564,7 @@ def drive_policy(episode: Episode, policy: Policy, cfg: ValidationConfig, rng: n
         "tau8_mae": stats["abs_err"] / stats["known"] if stats["known"] else None,
         "unknown_share": stats["unknown"] / stats["readings"] if stats["readings"] else None,
     }
-    return drive.record(outcome, detail, episode, waypoints, extra, target)
+    return drive.record(outcome, detail, episode, waypoints, extra, pending[0] if pending else None)
 
 
 def drive_route(

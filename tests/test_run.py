@@ -143,12 +143,13 @@ def test_ga_ugv_steps_to_its_task(tmp_path):
     assert s["agents"]["ugv1"]["completed"] == ["t_ugv"], s["stop_reason"]
 
 
-def test_a2c_ugv_reaches_its_task_from_sensed_tau(tmp_path):
+@pytest.mark.parametrize("policy", ["a2c", "dqn"])  # the thesis state and the patch state (DQN)
+def test_policy_ugv_reaches_its_task_from_sensed_tau(tmp_path, policy):
     from sim.episode import RunOptions, run_mission
 
-    a2c = SMALL.replace("speed = 1.5\n", 'speed = 1.5\ncontroller = "a2c"\n', 1)
-    s = run_mission(parse_scenario(a2c), tmp_path, RunOptions(render=False, quiet=True))
-    assert s["policy"]["agents"] == {"ugv1": "a2c"} and s["agents"]["ugv1"]["controller"] == "a2c"
+    text = SMALL.replace("speed = 1.5\n", f'speed = 1.5\ncontroller = "{policy}"\n', 1)
+    s = run_mission(parse_scenario(text), tmp_path, RunOptions(render=False, quiet=True))
+    assert s["policy"]["agents"] == {"ugv1": policy} and s["agents"]["ugv1"]["controller"] == policy
     assert s["policy"]["decisions"] >= 5  # about one per cell on the 7-cell way
     assert s["agents"]["ugv1"]["completed"] == ["t_ugv"], s["stop_reason"]
 

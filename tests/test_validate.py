@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from models.errors import InputError
-from policies.policy import Policy
+from policies.policy import Policy, load_policy
 from policies.tiles import load_tile
 from policies.validation_grid import ALL_TILES, aggregate, draw_episodes, episode_seeds, markdown_table
 from scripts.mps import main
@@ -283,3 +283,28 @@ def test_virtual_obstacles_are_blocked_for_the_sensing_policy(monkeypatch):
     assert seen
     for true8, obs in seen:
         np.testing.assert_array_equal(obs[2:] == -1.0, true8 == -1.0)
+
+
+def test_route_cells_hands_the_follower_the_policys_next_cells(monkeypatch):
+    import sim.validation as sv
+
+    routes: list[int] = []
+    real = sv._Drive.new_route
+
+    def spy(self, points_xy):
+        routes.append(len(points_xy))
+        return real(self, points_xy)
+
+    monkeypatch.setattr(sv._Drive, "new_route", spy)
+    ep = draw_episodes("flat", size=8, seeds=episode_seeds(2, 1))[0]
+    greedy = load_policy("greedy")
+    one = drive_policy(ep, greedy, ValidationConfig(size=8, episodes=1), np.random.default_rng(0))
+    assert one["success"] and max(routes) == 1  # the thesis's execution: one cell at a time
+    routes.clear()
+    cfg3 = ValidationConfig(size=8, episodes=1, route_cells=3)
+    three = drive_policy(ep, greedy, cfg3, np.random.default_rng(0))
+    assert three["success"], three["detail"]
+    assert max(routes) == 3 and routes[0] == 3  # three cells ahead from the first decision on
+    assert three["decisions"] == one["decisions"]  # the same grid moves, driven as one route
+    with pytest.raises(InputError, match="route_cells"):
+        ValidationConfig(route_cells=0)
