@@ -69,10 +69,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--route-cells",
         type=int,
-        default=1,
+        default=4,
         metavar="K",
         help="a policy's look-ahead: it stays K chosen cells ahead and the follower drives them as one "
-        "route (default 1: one cell at a time, the thesis's execution)",
+        "route (default 4; 1 = one cell at a time, the thesis's execution)",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (checked before any drive)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

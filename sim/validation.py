@@ -120,7 +120,8 @@ class ValidationConfig:
         weights: controller name -> weights file for the learned ones (default: the shipped weights).
         robot: the physics UGV's measured limits the grid twin predicts with (mission.robot_limits).
         route_cells: a policy's look-ahead, cells: it stays this many chosen cells ahead of the robot
-            and the follower drives them as one route (1 = the thesis's one cell at a time).
+            and the follower drives them as one route (1 = the thesis's one cell at a time; 4, the
+            default, is what the validation tables of docs/validation.md chose).
     """
 
     size: int = 30
@@ -139,7 +140,7 @@ class ValidationConfig:
     limits: TrialLimits = field(default_factory=lambda: TrialLimits(stuck_s=10.0, max_time_s=300.0))
     weights: tuple[tuple[str, str], ...] = ()
     robot: RobotLimits = field(default_factory=RobotLimits)
-    route_cells: int = 1
+    route_cells: int = 4
 
     def __post_init__(self) -> None:
         if isinstance(self.size, bool) or not isinstance(self.size, int) or self.size < 5:

@@ -298,7 +298,8 @@ def test_route_cells_hands_the_follower_the_policys_next_cells(monkeypatch):
     monkeypatch.setattr(sv._Drive, "new_route", spy)
     ep = draw_episodes("flat", size=8, seeds=episode_seeds(2, 1))[0]
     greedy = load_policy("greedy")
-    one = drive_policy(ep, greedy, ValidationConfig(size=8, episodes=1), np.random.default_rng(0))
+    cfg1 = ValidationConfig(size=8, episodes=1, route_cells=1)
+    one = drive_policy(ep, greedy, cfg1, np.random.default_rng(0))
     assert one["success"] and max(routes) == 1  # the thesis's execution: one cell at a time
     routes.clear()
     cfg3 = ValidationConfig(size=8, episodes=1, route_cells=3)
