@@ -13,9 +13,12 @@ The crop is the middle of a physics tile padded by :attr:`ValidationConfig.pad_c
 robot fits on the crop's border cells; grid cell (r, c) is physics cell (r + pad, c + pad). The robot
 settles braked, faces its first waypoint and then, by controller kind:
 
-* policies (``a2c``, ``dqn``, ``q``, ``greedy``, ``random``): at each *cell arrival* (within
-  ``reach_m`` of the target cell centre; the follower never stops between cells) the policy picks the
-  next cell from the **sensed** state: the 8 neighbour taus (or the 5x5 patch) of the UGV's
+* policies (``a2c``, ``dqn``, ``q``, ``greedy``, ``random``): the policy stays
+  :attr:`ValidationConfig.route_cells` chosen cells ahead of the robot and the follower drives the cells
+  chosen and not yet reached as one route; each cell the robot reaches (passed on the route, or within
+  ``reach_m`` of its centre) lets it pick one more (1 = the thesis's execution: pick at each cell
+  arrival, drive to that cell). The robot stands facing its first chosen cell. It picks from the
+  **sensed** state: the 8 neighbour taus (or the 5x5 patch) of the UGV's
   :class:`sim.sensing.TerrainSensor` (LiDAR at 10 Hz -> local elevation map -> fuzzy tau; a cell the
   LiDAR has not covered reads ``unknown_tau``; off-grid and obstacle cells read -1 as in training) and
   the subgoal direction on the approximate path. The approximate path, its progress and its re-plans

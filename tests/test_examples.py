@@ -32,6 +32,7 @@ def test_the_issue_examples_are_shipped():
     assert sorted(t.kind for t in fig.tasks) == ["any", "any", "uav", "uav", "ugv", "ugv"]
     assert fig.terrain.size == (50, 50) and fig.terrain.source == "builtin"
     assert fig.comm.topology == "random"
+    assert all(a.controller == "astar" for a in fig.agents if a.kind == "ugv")  # the default, with A*
     for name in ("empty", "simple", "complex"):
         s = load_scenario(EXAMPLES / f"thesis_{name}.toml")
         assert s.terrain.size == (100, 100)

@@ -163,6 +163,9 @@ def test_builtin_scenario_is_the_fig_3_20_team():
     assert s.terrain.source == "builtin" and s.terrain.size == (50, 50)
     assert sorted(t.kind for t in s.tasks) == ["any", "any", "uav", "uav", "ugv", "ugv"]
     assert s.comm.topology == "random"
+    # as the thesis ran it: A2C UGVs on partially known terrain, with situation-assessment re-auctions
+    assert [a.controller for a in s.agents if a.kind == "ugv"] == ["a2c", "a2c"]
+    assert s.allocation.sa_threshold is not None and s.allocation.sa_threshold > 0
 
 
 def test_cli_bad_input_exits_2(tmp_path, capsys):
