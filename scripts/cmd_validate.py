@@ -63,6 +63,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="JSON of the UGV's measured limits for the grid twin (default: mission.robot_limits)",
     )
+    p.add_argument(
+        "--route-cells",
+        type=int,
+        default=4,
+        metavar="K",
+        help="a policy's look-ahead: it stays K chosen cells ahead and the follower drives them as one "
+        "route (default 4; 1 = one cell at a time, the thesis's execution)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (checked before any drive)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -98,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
         speed_mps=args.speed,
         weights=_weights(args.weights),
         robot=robot,
+        route_cells=args.route_cells,
     )
     load_controllers(args.controller, cfg)  # a missing weights file fails before any drive
     total = len(args.dem) * args.episodes * len(args.controller)

@@ -80,6 +80,9 @@ class ValidationConfig:
             controllers, ``speed_mps`` there is ignored in favour of ``speed_mps`` here).
         weights: controller name -> weights file for the learned ones (default: the shipped weights).
         robot: the physics UGV's measured limits the grid twin predicts with (mission.robot_limits).
+        route_cells: a policy's look-ahead, cells: it stays this many chosen cells ahead of the robot
+            and the follower drives them as one route (1 = the thesis's one cell at a time; 4, the
+            default, is what the validation tables of docs/validation.md chose).
     """
 
     size: int = 30
@@ -98,6 +101,7 @@ class ValidationConfig:
     limits: TrialLimits = field(default_factory=lambda: TrialLimits(stuck_s=10.0, max_time_s=300.0))
     weights: tuple[tuple[str, str], ...] = ()
     robot: RobotLimits = field(default_factory=RobotLimits)
+    route_cells: int = 4
 
     def __post_init__(self) -> None:
         if isinstance(self.size, bool) or not isinstance(self.size, int) or self.size < 5:
@@ -114,6 +118,9 @@ class ValidationConfig:
             raise InputError(
                 f"expected a fraction in [0, 0.6), got {self.obstacle_fraction!r}", field="obstacle_fraction"
             )
+        k = self.route_cells
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise InputError(f"expected an integer >= 1 cells, got {self.route_cells!r}", field="route_cells")
         if not isinstance(self.pad_cells, int) or self.pad_cells < 2:
             raise InputError(f"expected an integer >= 2 cells, got {self.pad_cells!r}", field="pad_cells")
         for name, _ in self.weights:

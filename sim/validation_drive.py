@@ -6,9 +6,12 @@ robot fits on the crop's border cells; grid cell (r, c) is physics cell (r + pad
 (:class:`_Drive`) is a task of the one stepping loop (sim.runner.Runner). The robot settles braked,
 faces its first waypoint and then, by controller kind:
 
-* policies (``a2c``, ``dqn``, ``q``, ``greedy``, ``random``): at each *cell arrival* (within
-  ``reach_m`` of the target cell centre; the follower never stops between cells) the policy picks the
-  next cell from the **sensed** state: the 8 neighbour taus (or the 5x5 patch) of the UGV's
+* policies (``a2c``, ``dqn``, ``q``, ``greedy``, ``random``): the policy stays
+  :attr:`ValidationConfig.route_cells` chosen cells ahead of the robot and the follower drives the cells
+  chosen and not yet reached as one route; each cell the robot reaches (passed on the route, or within
+  ``reach_m`` of its centre) lets it pick one more (1 = the thesis's execution: pick at each cell
+  arrival, drive to that cell). The robot stands facing its first chosen cell. It picks from the
+  **sensed** state: the 8 neighbour taus (or the 5x5 patch) of the UGV's
   :class:`sim.sensing.TerrainSensor` (LiDAR at 10 Hz -> local elevation map -> fuzzy tau; a cell the
   LiDAR has not covered reads ``unknown_tau``; off-grid and obstacle cells read -1 as in training) and
   the subgoal direction on the approximate path. The approximate path, its progress and its re-plans
@@ -425,8 +428,21 @@ def _observation(drive: _Drive, env: TerrainNavEnv, policy: Policy, stats: dict)
     return thesis_observation(env.subgoal_angle(), tau8)
 
 
-def drive_policy(episode: Episode, policy: Policy, cfg: ValidationConfig, rng: np.random.Generator) -> dict:
-    """Drive a per-cell policy on the physics UGV (module docstring); returns the physics record."""
+def drive_policy(
+    episode: Episode,
+    policy: Policy,
+    cfg: ValidationConfig,
+    rng: np.random.Generator,
+    *,
+    route_cells: int | None = None,
+) -> dict:
+    """Drive a per-cell policy on the physics UGV (module docstring); returns the physics record.
+
+    The policy stays ``route_cells`` (default ``cfg.route_cells``) cells ahead of the robot: the cells
+    it chose and the robot has not reached yet go to the follower as one route, and each cell the
+    robot reaches (passed on the route, or within ``cfg.reach_m``) lets the policy choose one more.
+    1 is the thesis's execution, one cell at a time.
+    """
     env = TerrainNavEnv(
         nav_config(
             episode.source,
@@ -441,37 +457,59 @@ def drive_policy(episode: Episode, policy: Policy, cfg: ValidationConfig, rng: n
     lay = env.active_layout
     if (lay.start, lay.goal) != (episode.layout.start, episode.layout.goal):
         raise InputError(f"lockstep env drew another episode for seed {episode.seed}", field="episode")
-    drive = _Drive(episode, cfg, rng, env.subgoal_xy())
-    drive.settle()
     limit = env.config.step_limit
     time_limit = limit * cfg.s_per_cell
     stats = {"readings": 0, "unknown": 0, "abs_err": 0.0, "known": 0}
-    waypoints = [drive.xy_of(lay.start)]
-    goal_xy = drive.xy_of(lay.goal)
-    target: tuple[float, float] | None = None
+    horizon = route_cells if route_cells is not None else cfg.route_cells
+    pending: list[tuple[float, float]] = []  # cells the policy chose that the robot has not reached
     bumps = 0
-    outcome = detail = None
-    drive.arm(goal_xy, time_limit)
 
-    def arrived() -> bool:  # within reach_m of the target cell's centre: time for the next decision
-        x, y = drive._last
-        return target is None or math.hypot(target[0] - x, target[1] - y) <= cfg.reach_m
-
-    try:
-        while outcome is None:
-            if env.steps >= limit:
-                outcome, detail = "step_limit", f"{limit} decisions without reaching the goal"
-                break
+    def choose(drive: _Drive) -> bool:
+        """Let the policy choose cells until it is ``horizon`` ahead (or done); True if it chose any."""
+        nonlocal bumps
+        chose = False
+        while len(pending) < horizon and env.cell != lay.goal and env.steps < limit:
             obs = _observation(drive, env, policy, stats)
             before = env.cell
             env.step(policy.act(obs, deterministic=True, rng=rng))
             if env.cell == before:
                 bumps += 1
                 continue
-            target = drive.xy_of(env.cell)
-            waypoints.append(target)
-            drive.new_route([target])
-            outcome = drive.runner.run(until=arrived)
+            pending.append(drive.xy_of(env.cell))
+            chose = True
+        return chose
+
+    # the first choice from a scan where the robot stands (the LiDAR sees all round); then the robot
+    # stands facing its first chosen cell, as a route driver faces its first waypoint
+    drive = _Drive(episode, cfg, rng, env.subgoal_xy())
+    drive.sensor.update(rng)
+    choose(drive)
+    if pending:
+        drive = _Drive(episode, cfg, rng, pending[0])
+    drive.settle()
+    waypoints = [drive.xy_of(lay.start), *pending]
+    goal_xy = drive.xy_of(lay.goal)
+    outcome = detail = None
+    drive.arm(goal_xy, time_limit)
+    try:
+        if pending:
+            drive.new_route(list(pending))
+        while outcome is None:
+            x, y = drive._last
+            passed = [w.index for w in drive.follower.passed_waypoints] if pending else []
+            done = max(passed) + 1 if passed else 0
+            while done < len(pending) and math.dist(pending[done], (x, y)) <= cfg.reach_m:
+                done += 1
+            del pending[:done]
+            n = len(pending)
+            if choose(drive):
+                waypoints.extend(pending[n:])
+            if not pending and env.steps >= limit:
+                outcome, detail = "step_limit", f"{limit} decisions without reaching the goal"
+                break
+            if (done or len(pending) > n) and pending:
+                drive.new_route(list(pending))
+            outcome = drive.tick()  # the runner's termination: goal, else a failure (arm above)
             detail = drive.detail
     except PhysicsError as exc:
         outcome, detail = "diverged", str(exc)
@@ -482,7 +520,7 @@ def drive_policy(episode: Episode, policy: Policy, cfg: ValidationConfig, rng: n
         "tau8_mae": stats["abs_err"] / stats["known"] if stats["known"] else None,
         "unknown_share": stats["unknown"] / stats["readings"] if stats["readings"] else None,
     }
-    return drive.record(outcome, detail, episode, waypoints, extra, target)
+    return drive.record(outcome, detail, episode, waypoints, extra, pending[0] if pending else None)
 
 
 def drive_route(
