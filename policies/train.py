@@ -22,6 +22,11 @@ Vectorised envs: ``vec="dummy"`` (default) steps the ``n_envs`` envs in this pro
 (docs/rl.md has the measurement); SubprocVecEnv pays off when env steps get expensive (RRT* re-plans on
 large maps, physics). Both give the same episodes for a seed (SB3 seeds env i with ``seed + i``).
 Callers that use ``subproc`` must guard their entry point with ``if __name__ == "__main__"``.
+
+Other envs and fine-tuning: ``train(cfg, out, make_env=...)`` trains on the envs ``make_env(nav)`` builds
+instead of :class:`~policies.env.TerrainNavEnv` (same spaces; the physics env of ``sim.nav_physics`` is
+handed in this way by ``mps train --env physics``, so this floor never imports sim), and
+``TrainConfig.init`` starts A2C or DQN from saved weights (``model.zip``) instead of a fresh network.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import csv
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -84,6 +90,10 @@ class TrainConfig:
             environment, exact table, stop once the greedy policy reaches the goal ``q_patience`` times
             in a row; :mod:`policies.tabular`).
         q_patience: greedy successes in a row that end a ``fixed`` run.
+        init: A2C/DQN only: weights file (an SB3 ``.zip`` of the same algorithm and variant) to start
+            from (fine-tuning); ``hyper`` then overrides the saved settings (not the network sizes).
+        max_wall_s: A2C/DQN only: stop learning after this many seconds of wall time (None = run all
+            ``steps``); the model so far is saved as usual (bounded runs on slow envs).
     """
 
     algo: str
@@ -101,6 +111,8 @@ class TrainConfig:
     hyper: dict = field(default_factory=dict)
     q_mode: str = "varied"
     q_patience: int = 10
+    init: str | None = None
+    max_wall_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.q_mode not in Q_MODES:
@@ -117,12 +129,35 @@ class TrainConfig:
             raise InputError(f"expected an integer >= 1, got {self.n_envs!r}", field="n_envs")
         if self.algo == "q" and self.variant != "thesis":
             raise InputError("tabular Q discretises the thesis state only", field="variant")
+        if self.init is not None:
+            _check_init(self)
+        w = self.max_wall_s
+        if w is not None and not (isinstance(w, int | float) and math.isfinite(w) and w > 0):
+            raise InputError(f"expected a positive number of seconds, got {w!r}", field="max_wall_s")
 
     def nav(self, **more: Any) -> NavConfig:
         """The env configuration of this run."""
         return NavConfig(
             **{"size": self.size, "variant": self.variant, "source": self.source, **self.env, **more}
         )
+
+
+def _check_init(cfg: TrainConfig) -> None:
+    """InputError unless ``cfg.init`` is a readable SB3 file of ``cfg.algo`` and ``cfg.variant``."""
+    path = Path(str(cfg.init))
+    if cfg.algo == "q":
+        raise InputError("fine-tuning (--init) is for a2c and dqn", field="init")
+    if not path.is_file():
+        raise InputError("weights file not found", path=str(path), field="init")
+    if "policy_kwargs" in cfg.hyper:
+        raise InputError("the network sizes come from the --init weights", field="hyper.policy_kwargs")
+    side = path.with_suffix(".json")
+    meta = json.loads(side.read_text()) if side.is_file() else {}
+    for key, want in (("algo", cfg.algo), ("variant", cfg.variant)):
+        if meta.get(key, want) != want:
+            raise InputError(
+                f"the weights are {key} {meta[key]!r}, not {want!r}", path=str(path), field="init"
+            )
 
 
 @dataclass(frozen=True)
@@ -307,9 +342,15 @@ def plot_curves(mon: dict[str, np.ndarray], path: Path, title: str) -> Path:
 # Learners
 
 
-def _make_env_fn(nav: NavConfig):
-    def make() -> TerrainNavEnv:
-        return TerrainNavEnv(nav)
+#: Builds one training env from the run's NavConfig (default: :class:`policies.env.TerrainNavEnv`).
+EnvMaker = Callable[[NavConfig], Any]
+
+
+def _make_env_fn(nav: NavConfig, make_env: EnvMaker | None = None):
+    maker = make_env if make_env is not None else TerrainNavEnv
+
+    def make():
+        return maker(nav)
 
     return make
 
@@ -394,8 +435,22 @@ class _ProgressCallback:
 
         return Bar()
 
+    @staticmethod
+    def wall_limit(max_wall_s: float):
+        """A callback that stops learning once ``max_wall_s`` seconds of wall time have passed."""
+        from stable_baselines3.common.callbacks import BaseCallback
 
-def _train_sb3(cfg: TrainConfig, out: Path, quiet: bool) -> Path:
+        class WallLimit(BaseCallback):
+            def _on_training_start(self) -> None:
+                self.t_end = time.perf_counter() + max_wall_s
+
+            def _on_step(self) -> bool:
+                return time.perf_counter() < self.t_end
+
+        return WallLimit()
+
+
+def _train_sb3(cfg: TrainConfig, out: Path, quiet: bool, make_env: EnvMaker | None = None) -> Path:
     import torch
     from stable_baselines3 import A2C, DQN
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
@@ -404,7 +459,7 @@ def _train_sb3(cfg: TrainConfig, out: Path, quiet: bool) -> Path:
 
     torch.set_num_threads(1)
     nav = cfg.nav()
-    fns = [_make_env_fn(nav) for _ in range(cfg.n_envs)]
+    fns = [_make_env_fn(nav, make_env) for _ in range(cfg.n_envs)]
     venv: VecEnv = SubprocVecEnv(fns) if cfg.vec == "subproc" and cfg.n_envs > 1 else DummyVecEnv(fns)
     venv.seed(cfg.seed)
     venv = VecMonitor(venv, filename=str(out / "monitor.csv"), info_keywords=("is_success",))
@@ -414,7 +469,11 @@ def _train_sb3(cfg: TrainConfig, out: Path, quiet: bool) -> Path:
 
         hyper = dqn_kwargs({**DQN_HYPER, **cfg.hyper}, cfg.variant)
     cls = {"a2c": A2C, "dqn": DQN}[cfg.algo]
-    model = cls("MlpPolicy", venv, seed=cfg.seed, device="cpu", verbose=0, **hyper)
+    if cfg.init is not None:  # fine-tuning: the saved network and settings, `hyper` overriding them
+        model = cls.load(cfg.init, env=venv, device="cpu", **cfg.hyper)
+        model.set_random_seed(cfg.seed)
+    else:
+        model = cls("MlpPolicy", venv, seed=cfg.seed, device="cpu", verbose=0, **hyper)
     formats = ["csv"]
     try:
         import tensorboard  # noqa: F401
@@ -424,9 +483,11 @@ def _train_sb3(cfg: TrainConfig, out: Path, quiet: bool) -> Path:
         pass
     model.set_logger(configure(str(out), formats))
     callbacks = [_ProgressCallback.make(cfg.steps, quiet)]
+    if cfg.max_wall_s is not None:
+        callbacks.append(_ProgressCallback.wall_limit(cfg.max_wall_s))
     per_env = max(1, cfg.n_envs)
     if cfg.eval_freq > 0:
-        eval_env: VecEnv = DummyVecEnv([_make_env_fn(nav)])
+        eval_env: VecEnv = DummyVecEnv([_make_env_fn(nav, make_env)])
         eval_env.seed(cfg.seed + 10_000)
         eval_env = VecMonitor(eval_env)
         for det, log in ((True, out), (False, out / "stochastic")):
@@ -459,8 +520,18 @@ def _train_sb3(cfg: TrainConfig, out: Path, quiet: bool) -> Path:
     return path
 
 
-def train(cfg: TrainConfig, out_dir: str | Path, *, quiet: bool = False) -> TrainResult:
+def train(
+    cfg: TrainConfig,
+    out_dir: str | Path,
+    *,
+    quiet: bool = False,
+    make_env: EnvMaker | None = None,
+    env_label: str = "grid",
+) -> TrainResult:
     """Run one training and write the files of the module docstring into ``out_dir``.
+
+    ``make_env`` builds the training and validation envs from the run's NavConfig (A2C/DQN; default the
+    grid env); ``env_label`` names them in model.json (``trained_in``).
 
     The folder is made only after the configuration is accepted (bad input leaves no empty folder);
     model.json, train.json and curves.png are written atomically with SIGINT/SIGTERM held.
@@ -468,11 +539,13 @@ def train(cfg: TrainConfig, out_dir: str | Path, *, quiet: bool = False) -> Trai
     from models.outputs import atomic_path, check_out_dir, prepare_out_dir, write_json
     from models.signals import finalising
 
+    if make_env is not None and cfg.algo == "q":
+        raise InputError("tabular Q trains on the grid env only", field="env")
     check_out_dir(out_dir)
     TerrainNavEnv(cfg.nav()).reset(seed=cfg.seed)  # fail fast on a bad config or missing tiles
     out = prepare_out_dir(out_dir)
     t0 = time.perf_counter()
-    model_path = _train_q(cfg, out, quiet) if cfg.algo == "q" else _train_sb3(cfg, out, quiet)
+    model_path = _train_q(cfg, out, quiet) if cfg.algo == "q" else _train_sb3(cfg, out, quiet, make_env)
     wall = time.perf_counter() - t0
     mon = read_monitor(out / "monitor.csv")
     sb3_evals = cfg.algo != "q" and cfg.eval_freq > 0
@@ -501,7 +574,10 @@ def train(cfg: TrainConfig, out_dir: str | Path, *, quiet: bool = False) -> Trai
         "source": cfg.source,
         "env": _jsonable(cfg.env),
         "tau_model": tau_model_id(),
+        "trained_in": env_label,
     }
+    if cfg.init is not None:
+        meta["init"] = str(cfg.init)
     if cfg.hyper:
         meta["hyper"] = _jsonable(cfg.hyper)
     if cfg.algo == "q":

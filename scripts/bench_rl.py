@@ -5,12 +5,15 @@ Usage::
     python scripts/bench_rl.py score RUN_DIR [--episodes 200] [--seed 2026] [--out FILE.json]
     python scripts/bench_rl.py ship RUN_DIR --command "mps train a2c ..." [--episodes 200]
     python scripts/bench_rl.py baselines --size 50 [--episodes 200]
+    python scripts/bench_rl.py stepcost --size 30 --source eval [--episodes 3] [--grid-episodes 30]
 
 ``score`` evaluates a run's model (deterministic and stochastic) on the held-out evaluation tile with
 the greedy rule, the astar oracle and the random policy on the same episodes, and merges the run's
 train.json (episodes to convergence, wall time) into one JSON row. ``ship`` does the same, copies the
 model into ``policies/weights/<algo>.<ext>`` with a sidecar ``<algo>.json`` (training command, seed,
-tiles, metrics) and regenerates ``policies/weights/MODEL_CARD.md``.
+tiles, metrics) and regenerates ``policies/weights/MODEL_CARD.md``. ``stepcost`` times one step of the
+physics env (``mps/TerrainNavPhysics-v0``) beside one of the grid env (``mps/TerrainNav-v0``) in this one
+process, same policy, same seeded episodes (resets included), and reports the ratio.
 """
 
 from __future__ import annotations
@@ -174,6 +177,60 @@ def ship(
     return card
 
 
+def _rollouts(env, policy, seeds: list[int]) -> tuple[int, float, int]:
+    """(steps, wall seconds incl. resets, successes) of ``policy`` (argmax) over the ``seeds`` episodes."""
+    steps = wins = 0
+    t0 = time.perf_counter()
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        done = False
+        while not done:
+            obs, _, term, trunc, info = env.step(policy.act(obs, deterministic=True))
+            steps += 1
+            done = term or trunc
+        wins += int(info["is_success"])
+    return steps, time.perf_counter() - t0, wins
+
+
+def stepcost(
+    size: int, source: str, episodes: int, grid_episodes: int, seed: int, policy_name: str, obstacles: float
+) -> dict:
+    """Wall time of one physics-env step over one grid-env step, same process, same episodes.
+
+    The grid env runs the first ``episodes`` episodes of the seed (the physics env's) and more up to
+    ``grid_episodes`` (its steps are too short to time alone); the two are interleaved episode by
+    episode so that load from other processes falls on both alike.
+    """
+    from policies.env import TerrainNavEnv
+    from policies.policy import load_policy
+    from policies.validation_grid import episode_seeds
+    from sim.nav_physics import TerrainNavPhysicsEnv
+
+    kw = {"size": size, "source": source, "obstacle_fraction": obstacles, "procedural_fraction": 0.0}
+    grid, phys = TerrainNavEnv(**kw), TerrainNavPhysicsEnv(**kw)
+    policy = load_policy(policy_name)
+    seeds = episode_seeds(seed, max(episodes, grid_episodes))  # as mps validate draws them
+    _rollouts(grid, policy, seeds[:1])  # load the tile and its tau once, outside the timing
+    g = [0, 0.0, 0]
+    p = [0, 0.0, 0]
+    per = max(1, grid_episodes // max(1, episodes))
+    for k in range(max(episodes, 1)):
+        for acc, env, chunk in ((p, phys, seeds[k : k + 1]), (g, grid, seeds[k * per : (k + 1) * per])):
+            n, wall, wins = _rollouts(env, policy, chunk)
+            acc[0], acc[1], acc[2] = acc[0] + n, acc[1] + wall, acc[2] + wins
+    g_us, p_us = 1e6 * g[1] / g[0], 1e6 * p[1] / p[0]
+    return {
+        "size": size,
+        "source": source,
+        "obstacle_fraction": obstacles,
+        "policy": policy_name,
+        "seed": seed,
+        "grid": {"episodes": per * max(episodes, 1), "steps": g[0], "us_per_step": g_us, "successes": g[2]},
+        "physics": {"episodes": episodes, "steps": p[0], "us_per_step": p_us, "successes": p[2]},
+        "ratio_physics_over_grid": p_us / g_us,
+    }
+
+
 def _f(v, fmt="{:.2f}") -> str:
     return "n/a" if v is None else fmt.format(v)
 
@@ -251,7 +308,24 @@ def main(argv: list[str] | None = None) -> int:
     for q in (s, sh, b):
         q.add_argument("--episodes", type=int, default=200)
         q.add_argument("--seed", type=int, default=2026)
+    c = sub.add_parser("stepcost", help="physics-env step / grid-env step, same process and episodes")
+    c.add_argument("--size", type=int, default=30)
+    c.add_argument("--source", default="eval")
+    c.add_argument("--episodes", type=int, default=3, help="physics episodes (default 3)")
+    c.add_argument("--grid-episodes", type=int, default=30, help="grid episodes (default 30)")
+    c.add_argument("--policy", default="a2c")
+    c.add_argument("--obstacles", type=float, default=0.0)
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--out", type=Path)
     args = p.parse_args(argv)
+    if args.cmd == "stepcost":
+        res = stepcost(
+            args.size, args.source, args.episodes, args.grid_episodes, args.seed, args.policy, args.obstacles
+        )
+        print(json.dumps(res, indent=1))
+        if args.out:
+            args.out.write_text(json.dumps(res, indent=1))
+        return 0
     if args.cmd == "score":
         res = score(args.run, args.episodes, args.seed, with_baselines=not args.no_baselines)
     elif args.cmd == "ship":

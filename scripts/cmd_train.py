@@ -1,7 +1,10 @@
 """``mps train {q,dqn,a2c} --size N --out DIR [--steps K] [--seed S] [--q-mode M] [--quiet]``: train.
 
 Writes the model, its sidecar JSON, monitor.csv, progress.csv, evaluations.npz, checkpoints/, curves.png
-and train.json into DIR (:mod:`policies.train`); prints a one-line summary.
+and train.json into DIR (:mod:`policies.train`); prints a one-line summary. ``--env physics`` trains
+A2C/DQN on ``mps/TerrainNavPhysics-v0`` (sim.nav_physics: each decision driven by the MuJoCo UGV), and
+``--init WEIGHTS`` starts from saved weights (fine-tuning): ``mps train a2c --env physics --init
+policies/weights/a2c.zip --size 30 --steps 5000 --n-envs 2 --vec subproc --out DIR``.
 """
 
 from __future__ import annotations
@@ -70,6 +73,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="tabular Q: varied episodes (default) or the thesis's one fixed environment, trained until "
         "its greedy policy reaches the goal",
     )
+    p.add_argument(
+        "--env",
+        default="grid",
+        choices=["grid", "physics"],
+        help="grid (default: mps/TerrainNav-v0) or physics (mps/TerrainNavPhysics-v0, the MuJoCo UGV "
+        "drives every decision; a2c and dqn)",
+    )
+    p.add_argument(
+        "--init",
+        default=None,
+        metavar="WEIGHTS",
+        help="a2c/dqn: start from these weights (a model.zip, e.g. policies/weights/a2c.zip): fine-tuning",
+    )
+    p.add_argument(
+        "--obstacles",
+        type=float,
+        default=None,
+        metavar="F",
+        help="share of cells under random obstacles (default 0.2, the thesis's training setting)",
+    )
+    p.add_argument(
+        "--max-wall-s",
+        type=float,
+        default=None,
+        metavar="S",
+        help="a2c/dqn: stop after S seconds of wall time and save the model (default: run all --steps)",
+    )
     p.add_argument("--hyper", default="{}", metavar="JSON", help="hyper-parameter overrides as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -88,6 +118,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"not JSON: {exc}", field="--hyper") from None
     if not isinstance(hyper, dict):
         raise InputError(f"expected a JSON object, got {args.hyper!r}", field="--hyper")
+    env = {"path_planner": args.planner}
+    if args.obstacles is not None:
+        env["obstacle_fraction"] = args.obstacles
     cfg = TrainConfig(
         algo=args.algo,
         size=args.size,
@@ -100,11 +133,18 @@ def run(args: argparse.Namespace) -> int:
         eval_freq=args.eval_freq,
         eval_episodes=args.eval_episodes,
         checkpoint_freq=args.checkpoint_freq,
-        env={"path_planner": args.planner},
+        env=env,
         hyper=hyper,
         q_mode=args.q_mode,
+        init=args.init,
+        max_wall_s=args.max_wall_s,
     )
-    res = train(cfg, args.out, quiet=args.quiet)
+    make_env = None
+    if args.env == "physics":
+        from sim.nav_physics import physics_env_factory
+
+        make_env = physics_env_factory()
+    res = train(cfg, args.out, quiet=args.quiet, make_env=make_env, env_label=args.env)
     s = res.summary
     conv = s["convergence_episode"]
     print(

@@ -428,10 +428,10 @@ def _sensed_patch(drive: _Drive, env: TerrainNavEnv, cell: tuple[int, int], radi
     )
 
 
-def _observation(drive: _Drive, env: TerrainNavEnv, policy: Policy, stats: dict) -> np.ndarray:
-    """The policy's observation at the env's cell, its tau read from the UGV's sensed map."""
+def _observation(drive: _Drive, env: TerrainNavEnv, variant: str, stats: dict) -> np.ndarray:
+    """The observation of ``variant`` at the env's cell, its tau read from the UGV's sensed map."""
     cell = env.cell
-    if policy.variant == "patch":
+    if variant == "patch":
         cfg = env.config
         here, sub, (gx, gy) = env.agent_xy(), env.subgoal_xy(), env.goal_xy()
         goal_d = math.hypot(gx - here[0], gy - here[1]) / env.cell_size
@@ -445,9 +445,9 @@ def _observation(drive: _Drive, env: TerrainNavEnv, policy: Policy, stats: dict)
             lookahead_cells=cfg.lookahead_cells,
             size=cfg.size,
         )
-    if policy.variant != "thesis":
+    if variant != "thesis":
         raise InputError(
-            f"physics validation reads the 'thesis' or 'patch' state, not {policy.variant!r}",
+            f"physics validation reads the 'thesis' or 'patch' state, not {variant!r}",
             field="controller",
         )
     tau8, sensed = _sensed_tau8(drive, env, cell)
@@ -495,7 +495,7 @@ def drive_policy(episode: Episode, policy: Policy, cfg: ValidationConfig, rng: n
                 if env.steps >= limit:
                     outcome, detail = "step_limit", f"{limit} decisions without reaching the goal"
                     break
-                obs = _observation(drive, env, policy, stats)
+                obs = _observation(drive, env, policy.variant, stats)
                 before = env.cell
                 env.step(policy.act(obs, deterministic=True, rng=rng))
                 if env.cell == before:
