@@ -468,7 +468,7 @@ def _train_sb3(cfg: TrainConfig, out: Path, quiet: bool, make_env: EnvMaker | No
         from policies.dqn import DQN_HYPER, dqn_kwargs
 
         hyper = dqn_kwargs({**DQN_HYPER, **cfg.hyper}, cfg.variant)
-    cls = {"a2c": A2C, "dqn": DQN}[cfg.algo]
+    cls: type[A2C] | type[DQN] = A2C if cfg.algo == "a2c" else DQN
     if cfg.init is not None:  # fine-tuning: the saved network and settings, `hyper` overriding them
         model = cls.load(cfg.init, env=venv, device="cpu", **cfg.hyper)
         model.set_random_seed(cfg.seed)
