@@ -2,8 +2,9 @@
 
 One step is one decision of the grid env (:class:`policies.env.TerrainNavEnv`, N/S/E/W one cell) driven
 by the physics UGV of ``mps validate`` (sim.validation's drive: the same World, follower, LiDAR and local
-map); the step returns once the robot is within ``reach_m`` of the chosen cell's centre, reaches the
-goal, or fails.
+map, stepped by its :class:`sim.runner.Runner`: one ``runner.run(until=arrived)`` per decision); the
+step returns once the robot is within ``reach_m`` of the chosen cell's centre, reaches the goal, or
+fails.
 
 What is shared with the grid env, so weights move between the two:
 
@@ -120,6 +121,8 @@ class TerrainNavPhysicsEnv(gym.Env):
         self._episodes += 1
         self.drive = _Drive(self.episode, self.physics, rng, g.subgoal_xy())
         self.drive.settle()
+        # From here the runner's task ends the episode at the goal, a failure or the time limit.
+        self.drive.arm(self.drive.xy_of(lay.goal), self.time_limit_s)
         self.outcome = None
         self.bumps = 0
         self._waypoints = [self.drive.xy_of(lay.start)]
@@ -166,27 +169,25 @@ class TerrainNavPhysicsEnv(gym.Env):
         return self.config.step_limit * self.physics.s_per_cell
 
     def _drive_to(self, target: tuple[float, float]) -> str | None:
-        """Tick until the robot is within ``reach_m`` of ``target`` (None) or the episode ends (outcome)."""
+        """Run the drive's runner until the robot is within ``reach_m`` of ``target`` (returns None).
+
+        Or until the episode ends: its outcome (``success``, a failure, ``timeout``; ``diverged`` on a
+        PhysicsError).
+        """
         drive = self.drive
         assert drive is not None
-        goal_xy = drive.xy_of(self.grid.active_layout.goal)
-        self._detail = None
+        reach = self.physics.reach_m
+
+        def arrived() -> bool:
+            x, y = drive._last
+            return math.hypot(target[0] - x, target[1] - y) <= reach
+
         try:
-            while True:
-                drive.tick()
-                if drive.at_goal(goal_xy):
-                    self._detail = f"goal reached after {drive.world.time_s - drive.t0:.1f} s"
-                    return "success"
-                end = drive.failure(self.time_limit_s)
-                if end is not None:
-                    self._detail = end[1]
-                    return end[0]
-                x, y = drive._last
-                if math.hypot(target[0] - x, target[1] - y) <= self.physics.reach_m:
-                    return None
+            end = drive.runner.run(until=arrived)
+            self._detail = drive.detail
         except PhysicsError as exc:
-            self._detail = str(exc)
-            return "diverged"
+            end, self._detail = "diverged", str(exc)
+        return end
 
     def _obs(self) -> np.ndarray:
         assert self.drive is not None
