@@ -16,6 +16,7 @@ from gymnasium.utils.env_checker import check_env
 from policies.env import TerrainNavEnv
 from policies.policy import WEIGHTS_DIR, load_policy
 from policies.train import TrainConfig, train
+from scripts.mps import main
 from sim.nav_physics import FAILURE_PENALTY, TerrainNavPhysicsEnv, physics_env_factory
 from sim.trials import TrialLimits
 from sim.validation import ValidationConfig
@@ -105,3 +106,14 @@ def test_one_fine_tuning_iteration_in_physics_over_two_processes(tmp_path):
     assert tuned["policy.pth"] != shipped["policy.pth"]  # the update moved the network
     pol = load_policy("a2c", res.model_path)  # and the result loads as an a2c policy
     assert pol.variant == "thesis"
+
+
+def test_bad_fine_tuning_arguments_exit_2(tmp_path):
+    out = str(tmp_path / "x")
+    shipped = str(WEIGHTS_DIR / "a2c.zip")
+    assert main(["train", "a2c", "--env", "physics", "--init", str(tmp_path / "no.zip"), "--out", out]) == 2
+    assert main(["train", "q", "--env", "physics", "--out", out]) == 2  # tabular Q trains on the grid
+    assert main(["train", "dqn", "--init", shipped, "--out", out]) == 2  # a2c weights, not dqn
+    assert main(["train", "a2c", "--init", shipped, "--variant", "patch", "--out", out]) == 2
+    assert main(["train", "a2c", "--max-wall-s", "0", "--out", out]) == 2
+    assert not (tmp_path / "x").exists()
