@@ -100,33 +100,9 @@ those defaults, retrain and re-ship.
 """
 
 
-def _physics_rows(path: Path) -> dict:
-    """The pooled physics figures of one ``mps validate`` output, for a model card."""
-    doc = json.loads(Path(path).read_text())
-    rows = [r for r in doc["rows"] if r["tile"] == "all tiles"] or doc["rows"]
-    cfg = doc["config"]
-    return {
-        "command": doc.get("command"),
-        "size": cfg["size"],
-        "episodes_per_tile": cfg["episodes"],
-        "obstacle_fraction": cfg["obstacle_fraction"],
-        "tiles": [t["tile"] for t in doc["tiles"]],
-        "success_physics": {r["controller"]: r["success_physics"] for r in rows},
-        "per_tile": {r["tile"]: r["success_physics"] for r in doc["rows"] if r["tile"] != "all tiles"},
-    }
-
-
 def _card_extra(card: dict) -> list[str]:
-    """Card lines that only some learners have: the network and settings, training, physics."""
+    """Card lines that only some learners have: the network and settings, training convergence."""
     out = []
-    if card.get("trained_in", "grid") != "grid" or card.get("init"):
-        out.append(f"- trained in: `{card.get('trained_in', 'grid')}`, starting from `{card.get('init')}`")
-    for ph in card.get("physics", []):
-        succ = ", ".join(f"{k} {v:.3f}" for k, v in ph["success_physics"].items())
-        out.append(
-            f"- physics (`mps validate`, {ph['size']}x{ph['size']}, {ph['episodes_per_tile']} episodes on "
-            f"each of {len(ph['tiles'])} tiles, obstacles {ph['obstacle_fraction']}): success {succ}"
-        )
     if card["algo"] == "dqn":
         out.append(
             "- network and settings: `policies.dqn.PatchCNN` + `DQN_HYPER` (docs/rl.md, DQN section)"
@@ -168,20 +144,9 @@ def _card_section(name: str, card: dict) -> str:
 
 
 def ship(
-    run: Path,
-    command: str,
-    episodes: int,
-    seed: int,
-    scored: Path | None = None,
-    machine: str | None = None,
-    name: str | None = None,
-    physics: list[Path] | None = None,
+    run: Path, command: str, episodes: int, seed: int, scored: Path | None = None, machine: str | None = None
 ) -> dict:
-    """Copy the run's model into policies/weights with its card (figures from ``scored`` if given).
-
-    ``name`` ships it as a named variant (``<name>.zip``; default the algorithm's own file);
-    ``physics`` are ``mps validate`` outputs (validation.json) whose physics rows go into the card.
-    """
+    """Copy the run's model into policies/weights with its card (figures from ``scored`` if given)."""
     from policies.policy import WEIGHTS_DIR
     from policies.tiles import TRAIN_FILES, tau_model_id
 
@@ -190,10 +155,9 @@ def ship(
         episodes, seed = row["eval"]["deterministic"]["episodes"], row["eval_seed"]
     meta = row["meta"]
     algo = meta["algo"]
-    name = name or algo
     ext = ".npz" if algo == "q" else ".zip"
     WEIGHTS_DIR.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(run / f"model{ext}", WEIGHTS_DIR / f"{name}{ext}")
+    shutil.copyfile(run / f"model{ext}", WEIGHTS_DIR / f"{algo}{ext}")
     meta.setdefault("tau_model", tau_model_id())
     if machine:
         meta["machine"] = machine
@@ -205,9 +169,7 @@ def ship(
         "eval": {"episodes": episodes, "seed": seed, "source": "eval", **row["eval"]},
         "shipped": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
     }
-    if physics:
-        card["physics"] = [_physics_rows(p) for p in physics]
-    (WEIGHTS_DIR / f"{name}.json").write_text(json.dumps(card, indent=1))
+    (WEIGHTS_DIR / f"{algo}.json").write_text(json.dumps(card, indent=1))
     sections = [MODEL_CARD_HEAD]
     for side in sorted(WEIGHTS_DIR.glob("*.json")):
         sections.append(_card_section(side.stem, json.loads(side.read_text())))
@@ -340,10 +302,6 @@ def main(argv: list[str] | None = None) -> int:
     sh.add_argument("--command", required=True)
     sh.add_argument("--scored", type=Path, help="a score JSON of this run (skips the re-evaluation)")
     sh.add_argument("--machine", help="where and how it was trained, for the card")
-    sh.add_argument("--name", help="ship as this named variant (<name>.zip; default the algorithm's file)")
-    sh.add_argument(
-        "--physics", type=Path, action="append", help="an mps validate validation.json for the card"
-    )
     b = sub.add_parser("baselines")
     b.add_argument("--size", type=int, required=True)
     b.add_argument("--out", type=Path)
@@ -371,16 +329,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "score":
         res = score(args.run, args.episodes, args.seed, with_baselines=not args.no_baselines)
     elif args.cmd == "ship":
-        res = ship(
-            args.run,
-            args.command,
-            args.episodes,
-            args.seed,
-            args.scored,
-            args.machine,
-            args.name,
-            args.physics,
-        )
+        res = ship(args.run, args.command, args.episodes, args.seed, args.scored, args.machine)
     else:
         res = {"size": args.size, **baselines(args.size, args.episodes, args.seed)}
     text = json.dumps(res, indent=1)
