@@ -4,7 +4,10 @@ Train tabular Q, DQN or A2C on the terrain-navigation MDP of thesis 3.4 (train t
 and write the model, logs and curves.png into --out.
 
 Writes the model, its sidecar JSON, monitor.csv, progress.csv, evaluations.npz, checkpoints/, curves.png
-and train.json into DIR (:mod:`policies.train`); prints a one-line summary.
+and train.json into DIR (:mod:`policies.train`); prints a one-line summary. ``--env physics`` trains
+A2C/DQN on ``mps/TerrainNavPhysics-v0`` (sim.nav_physics: each decision driven by the MuJoCo UGV), and
+``--init WEIGHTS`` starts from saved weights (fine-tuning): ``mps train a2c --env physics --init
+policies/weights/a2c.zip --size 30 --steps 5000 --n-envs 2 --vec subproc --out DIR``.
 """
 
 from __future__ import annotations
@@ -67,6 +70,33 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="tabular Q: varied episodes (default) or the thesis's one fixed environment, trained until "
         "its greedy policy reaches the goal",
     )
+    p.add_argument(
+        "--env",
+        default="grid",
+        choices=["grid", "physics"],
+        help="grid (default: mps/TerrainNav-v0) or physics (mps/TerrainNavPhysics-v0, the MuJoCo UGV "
+        "drives every decision; a2c and dqn)",
+    )
+    p.add_argument(
+        "--init",
+        default=None,
+        metavar="WEIGHTS",
+        help="a2c/dqn: start from these weights (a model.zip, e.g. policies/weights/a2c.zip): fine-tuning",
+    )
+    p.add_argument(
+        "--obstacles",
+        type=float,
+        default=None,
+        metavar="F",
+        help="share of cells under random obstacles (default 0.2, the thesis's training setting)",
+    )
+    p.add_argument(
+        "--max-wall-s",
+        type=float,
+        default=None,
+        metavar="S",
+        help="a2c/dqn: stop after S seconds of wall time and save the model (default: run all --steps)",
+    )
     p.add_argument("--hyper", default="{}", metavar="JSON", help="hyper-parameter overrides as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -86,8 +116,16 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"expected a JSON object, got {args.hyper!r}", field="--hyper")
     same = "algo size steps seed variant source n_envs vec eval_freq eval_episodes checkpoint_freq q_mode"
     flags = {k: getattr(args, k) for k in same.split()}  # the TrainConfig fields named as their flags
-    cfg = TrainConfig(**flags, env={"path_planner": args.planner}, hyper=hyper)
-    res = train(cfg, args.out, quiet=args.quiet)
+    env = {"path_planner": args.planner}
+    if args.obstacles is not None:
+        env["obstacle_fraction"] = args.obstacles
+    cfg = TrainConfig(**flags, env=env, hyper=hyper, init=args.init, max_wall_s=args.max_wall_s)
+    make_env = None
+    if args.env == "physics":
+        from sim.nav_physics import physics_env_factory
+
+        make_env = physics_env_factory()
+    res = train(cfg, args.out, quiet=args.quiet, make_env=make_env, env_label=args.env)
     s = res.summary
     conv = s["convergence_episode"]
     print(
