@@ -1,0 +1,406 @@
+"""The physics world as one participant of a distributed run: it publishes robot states, applies commands.
+
+API (the runner calls the same hooks as on sim.mission_task.MissionTask)::
+
+    node = WorldParticipant(plan, followers, bus, agents=names, config=WorldConfig())
+    node.wait_ready()                 # every agent process has declared its liveliness token
+    node.initialize_episode(world)    # sync point 0: first states out, first commands in
+    node.before_step(world); world.step_control(); node.after_step(world)   # every control tick
+    node.stop_reason                  # None while the mission goes on
+
+What the world does (docs/distributed.md "World participant"):
+
+- **States.** At every sync point (each ``sync_s`` of sim time) it publishes each live robot's
+  state to that robot's agent only (``state/<agent>``: sim time, sync index, pose, yaw, roll,
+  pitch, velocity, its cell on the grid, whether its route is done, a failure the world saw).
+- **Commands.** An agent sends ``cmd/<agent>``: a route (x, y points, metres) or ``None`` (brake),
+  and its current bundle. The robot's onboard follower (sim.follower, 50 Hz) drives the route;
+  the keep-out reflex of MissionTask (a UGV brakes while another stands in its lane) stays on
+  board, as on a real robot.
+- **Synchronisation.** After publishing the states of sync point k the world waits until every
+  live agent has acknowledged k (``ack/<agent>``, sent after its commands), at most
+  ``ack_timeout_s`` wall seconds (the first point: ``startup_timeout_s``); a late agent is
+  counted (``late_acks``) and the world goes on. Commands are applied at the sync point, in the
+  order of the agents' names, so the physics never runs more than ``sync_s`` ahead of a brain that
+  keeps up, and the run is the same whatever the OS scheduling as long as no ack is late.
+- **Liveliness.** An agent whose token vanishes (its process died, or it withdrew after a
+  failure) is lost: its robot brakes where it stands (a UAV hovers), it is marked failed with the
+  detection delay (wall and sim seconds after its last ack) and its remaining tasks are for the
+  others to re-auction: the world never reassigns anything.
+- **Referee.** The world records what agents report (``event/<agent>``): a task done (a task
+  reported twice is counted in ``done_twice``), allocations and consensus figures. Tip-overs and
+  ``agents.fail_at_s`` are physics facts the world sees and tells the agent in its state. The
+  end: ``completed`` when every task is reported done; ``unassignable`` when tasks not done have
+  had no live holder for ``orphan_grace_s`` of sim time.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from sim.distributed.wire import Bus
+from sim.mission_task import MissionConfig, MissionTask
+
+if TYPE_CHECKING:
+    from mission.plan import Plan
+    from sim.world import World
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Settings of the world participant (sim seconds unless noted).
+
+    Attributes:
+        sync_s: sim time between two sync points (a whole number of control ticks, at least one).
+        ack_timeout_s: wall seconds the world waits for an agent's ack at a sync point.
+        startup_timeout_s: wall seconds for every agent to declare its token and ack sync point 0.
+        orphan_grace_s: tasks left with no live holder for this long end the run as unassignable.
+    """
+
+    sync_s: float = 0.1
+    ack_timeout_s: float = 5.0
+    startup_timeout_s: float = 180.0
+    orphan_grace_s: float = 15.0
+
+
+class WorldParticipant(MissionTask):
+    """The world's side of a distributed run (module docstring).
+
+    It keeps MissionTask's statistics, keep-out reflex, contact counting and summary fields, and
+    replaces its centralised rules (allocation, CBCA, assessment, re-auctions) by the agents'
+    messages.
+
+    Args:
+        plan: the scenario's plan: the grid, the tasks and the agents (its allocation is only the
+            in-process reference; the agents make their own).
+        followers: name -> follower of every robot.
+        bus: the world's Zenoh session (sim.distributed.wire.Bus, listening).
+        config: :class:`WorldConfig`; ``mission`` the MissionConfig of the reflexes and limits.
+        rng: generator (unused by the world's rules; MissionTask's signature).
+    """
+
+    def __init__(
+        self,
+        plan: Plan,
+        followers: dict[str, Any],
+        bus: Bus,
+        *,
+        config: WorldConfig | None = None,
+        mission: MissionConfig | None = None,
+        rng: np.random.Generator,
+        pids: dict[str, int] | None = None,
+    ) -> None:
+        super().__init__(plan, followers, config=mission, rng=rng)
+        self.bus = bus
+        self.wcfg = config or WorldConfig()
+        self.pids = dict(pids or {})
+        for st in self.agents.values():
+            st.bundle = []  # the agents' consensus fills the bundles
+        self.unassigned = []
+        self._inbox: deque[tuple[str, str, dict]] = deque()
+        self._cv = threading.Condition()
+        self._acks: dict[str, int] = {}
+        self._alive: set[str] = set()
+        self._ever_alive: set[str] = set()
+        self._lost: dict[str, float] = {}  # agent -> wall time its token vanished
+        self._last_ack_wall: dict[str, float] = {}
+        self._last_ack_t: dict[str, float] = {}
+        self._applied_seq: dict[str, int] = {}
+        self.k = 0
+        self._every = 1
+        self._ticks = 0
+        self.late_acks = 0
+        self.sync_points = 0
+        self.sync_wait_s = 0.0
+        self.done_twice: list[dict] = []
+        self.detections: dict[str, dict] = {}
+        self.allocations: list[dict] = []
+        self.reports: dict[str, dict] = {}
+        self._orphan_since: float | None = None
+        keys = bus.keys
+        bus.subscribe(keys.ack("*"), lambda a, m: self._post("ack", a, m))
+        bus.subscribe(keys.cmd("*"), lambda a, m: self._post("cmd", a, m))
+        bus.subscribe(keys.event("*"), lambda a, m: self._post("event", a, m))
+        bus.watch_alive(self._on_alive)
+
+    # -- Zenoh threads -------------------------------------------------------------------------------
+    def _post(self, kind: str, agent: str, msg: dict) -> None:
+        if agent not in self.agents:
+            return
+        with self._cv:
+            if kind == "ack":
+                self._acks[agent] = max(self._acks.get(agent, -1), int(msg.get("k", -1)))
+                self._last_ack_wall[agent] = time.monotonic()
+            else:
+                self._inbox.append((kind, agent, msg))
+            self._cv.notify_all()
+
+    def _on_alive(self, agent: str, alive: bool) -> None:
+        if agent not in self.agents:
+            return
+        with self._cv:
+            if alive:
+                self._alive.add(agent)
+                self._ever_alive.add(agent)
+            else:
+                self._alive.discard(agent)
+                self._lost.setdefault(agent, time.monotonic())
+            self._cv.notify_all()
+
+    # -- start ---------------------------------------------------------------------------------------
+    def wait_ready(self, timeout_s: float | None = None) -> None:
+        """Block until every agent has declared its liveliness token (RunError after the timeout)."""
+        from models.errors import RunError
+
+        limit = self.wcfg.startup_timeout_s if timeout_s is None else timeout_s
+        deadline = time.monotonic() + limit
+        with self._cv:
+            while self._ever_alive != set(self.agents):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    missing = sorted(set(self.agents) - self._ever_alive)
+                    raise RunError(f"distributed run: agents {missing} never came up within {limit:g} s")
+                self._cv.wait(min(left, 0.5))
+
+    # -- hooks ---------------------------------------------------------------------------------------
+    def initialize_episode(self, world: World) -> None:
+        """Sync point 0: publish the first states, wait for every agent's first commands."""
+        dt = world.rates.control_dt
+        self._every = max(1, round(self.wcfg.sync_s / dt))
+        for n, st in self.agents.items():
+            p = world.pose(n)
+            st.last_xyz = p.position.copy()
+            st.anchor_xy, st.anchor_t = (float(p.position[0]), float(p.position[1])), world.time_s
+            if st.kind == "ugv":
+                self._cell_here(world, n)
+            self.followers[n].route = None
+        self._sync(world, first=True)
+
+    def before_step(self, world: World) -> None:
+        """Every control tick: each follower writes its commands."""
+        for f in self.followers.values():
+            f.update()
+
+    def after_step(self, world: World) -> None:
+        """Every control tick: statistics, physics failures, keep-out; at sync points the exchange."""
+        t = world.time_s
+        poses = {n: world.pose(n) for n in self.agents}
+        for n, st in self.agents.items():
+            p = poses[n]
+            step = p.position - st.last_xyz
+            st.distance_m += float(np.linalg.norm(step))
+            st.last_xyz = p.position.copy()
+            roll, pitch = abs(math.degrees(p.roll)), abs(math.degrees(p.pitch))
+            st.max_roll_deg, st.max_pitch_deg = max(st.max_roll_deg, roll), max(st.max_pitch_deg, pitch)
+            if st.failed:
+                continue
+            fail_at = self._fail_at.get(n)
+            if fail_at is not None and t + 1e-9 >= fail_at:
+                self._lose(world, n, f"injected failure at {fail_at:g} s (agents.fail_at_s)")
+            elif max(roll, pitch) > self.cfg.tip_limit_deg:
+                st.tipped = True
+                self._lose(world, n, f"tipped over (roll {roll:.0f}, pitch {pitch:.0f} deg)")
+        self._ugv_contacts(world)
+        self._keep_out(world, poses)
+        if len(self.ugvs) >= 2:
+            xy = np.array([poses[n].position[:2] for n in self.ugvs])
+            d = np.sqrt(((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1))
+            np.fill_diagonal(d, np.inf)
+            self.min_ugv_separation_m = min(self.min_ugv_separation_m, float(d.min()))
+        self._ticks += 1
+        if self._ticks % self._every == 0:
+            self._sync(world)
+        self._check_end(t)
+
+    # -- the exchange --------------------------------------------------------------------------------
+    def _state(self, world: World, name: str) -> dict[str, Any]:
+        st, p, f = self.agents[name], world.pose(name), self.followers[name]
+        v = world.twist(name).linear
+        msg: dict[str, Any] = {
+            "t": round(world.time_s, 6),
+            "k": self.k,
+            "xyz": [float(x) for x in p.position],
+            "yaw": float(p.yaw),
+            "roll": float(p.roll),
+            "pitch": float(p.pitch),
+            "vel": [float(x) for x in v],
+            "route_done": bool(f.route is None or f.done),
+            "failure": st.failure,
+        }
+        if st.kind == "ugv":
+            msg["cell"] = list(self._cell_here(world, name))
+        return msg
+
+    def _sync(self, world: World, *, first: bool = False) -> None:
+        """Publish sync point k's states, wait for the live agents' acks, apply what came in."""
+        self._handle_lost(world)
+        live = [n for n in self.agents if n in self._alive and n not in self._lost]
+        for n in live:
+            self.bus.put(self.bus.keys.state(n), self._state(world, n))
+        limit = self.wcfg.startup_timeout_s if first else self.wcfg.ack_timeout_s
+        t0 = time.monotonic()
+        deadline = t0 + limit
+        with self._cv:
+            while True:
+                waiting = [n for n in live if self._acks.get(n, -1) < self.k and n in self._alive]
+                left = deadline - time.monotonic()
+                if not waiting or left <= 0:
+                    break
+                self._cv.wait(min(left, 0.5))
+            self.late_acks += len(waiting)
+            inbox = list(self._inbox)
+            self._inbox.clear()
+        self.sync_wait_s += time.monotonic() - t0
+        for n in live:
+            if self._acks.get(n, -1) >= self.k:
+                self._last_ack_t[n] = world.time_s
+        self.sync_points += 1
+        self.k += 1
+        # commands first, by agent name: each agent's latest only
+        latest: dict[str, dict] = {}
+        for kind, agent, msg in inbox:
+            if kind == "cmd":
+                latest[agent] = msg
+        for agent in sorted(latest):
+            self._apply(world, agent, latest[agent])
+        for kind, agent, msg in inbox:
+            if kind == "event":
+                self._event(world, agent, msg)
+        self._handle_lost(world)
+
+    def _apply(self, world: World, name: str, cmd: dict) -> None:
+        st = self.agents[name]
+        if st.failed:
+            return
+        seq = int(cmd.get("seq", 0))
+        if seq <= self._applied_seq.get(name, -1):
+            return
+        self._applied_seq[name] = seq
+        st.bundle = [b for b in cmd.get("bundle", []) if b in self.tasks and b not in self.done_at]
+        route = cmd.get("route")
+        f = self.followers[name]
+        if route is None or len(route) == 0:
+            self._brake(world, name)
+            st.paused_route = None
+        else:
+            f.set_route([(float(x), float(y)) for x, y in route])
+            if st.safety:  # the keep-out reflex holds it until the lane is clear, then this route
+                st.paused_route, f.route = f.route, None
+        xy = [(float(x), float(y)) for x, y in (route or [])]
+        here = tuple(float(v) for v in world.pose(name).position[:2])
+        st.route_xy = [here, *xy]
+        self._emit(world.time_s, "path", {"agent": name, "xy": st.route_xy})
+
+    def _brake(self, world: World, name: str) -> None:
+        f = self.followers[name]
+        if self.agents[name].kind == "ugv":
+            f.route = None
+        else:  # a UAV hovers where it is
+            f.set_route([tuple(float(v) for v in world.pose(name).position[:2])])
+
+    def _event(self, world: World, agent: str, msg: dict) -> None:
+        kind = msg.get("kind")
+        t = world.time_s
+        if kind == "done":
+            task = str(msg.get("task"))
+            if task not in self.tasks:
+                return
+            if task in self.done_at:
+                self.done_twice.append(
+                    {"task": task, "agent": agent, "first": self.done_by[task], "time_s": t}
+                )
+                self._emit(t, "log", {"level": "error", "text": f"{agent} reports {task} done again"})
+                return
+            st = self.agents[agent]
+            self.done_at[task], self.done_by[task] = t, agent
+            st.completed.append(task)
+            if task in st.bundle:
+                st.bundle.remove(task)
+            for other in self.agents.values():
+                if task in other.bundle:
+                    other.bundle.remove(task)
+            self._emit(t, "task", {"task": task, "agent": agent, "state": "done"})
+        elif kind == "allocation":
+            rec = {
+                "time_s": round(t, 3),
+                "agent": agent,
+                **{k: v for k, v in msg.items() if k not in ("v", "kind")},
+            }
+            self.allocations.append(rec)
+            self._emit(t, "allocation", {"reason": msg.get("reason", "consensus"), **rec})
+        elif kind == "report":
+            self.reports[agent] = {k: v for k, v in msg.items() if k not in ("v", "kind")}
+        elif kind == "log":
+            self._emit(
+                t, "log", {"level": msg.get("level", "info"), "text": f"{agent}: {msg.get('text', '')}"}
+            )
+
+    def _handle_lost(self, world: World) -> None:
+        with self._cv:
+            lost = [(n, w) for n, w in self._lost.items() if not self.agents[n].failed]
+        for n, wall in lost:
+            last_wall = self._last_ack_wall.get(n, wall)
+            self.detections[n] = {
+                "detected_at_s": round(world.time_s, 3),
+                "last_ack_s": round(self._last_ack_t.get(n, 0.0), 3),
+                "detect_delay_sim_s": round(world.time_s - self._last_ack_t.get(n, 0.0), 3),
+                "detect_delay_wall_s": round(max(0.0, wall - last_wall), 3),
+            }
+            self._fail_robot(world, n, "agent process lost (liveliness token gone)")
+
+    def _lose(self, world: World, name: str, why: str) -> None:
+        """A physics failure: the robot brakes; its agent learns it in its next state and withdraws."""
+        self._fail_robot(world, name, why)
+
+    def _fail_robot(self, world: World, name: str, why: str) -> None:
+        st, t = self.agents[name], world.time_s
+        if st.failed:
+            return
+        st.failure, st.failed_at_s = why, t
+        self._brake(world, name)
+        st.paused_route = None
+        left = list(st.bundle)
+        st.bundle.clear()
+        self._emit(t, "failure", {"agent": name, "reason": why, "tasks_returned": left})
+
+    def _check_end(self, t: float) -> None:
+        if self.stop_reason is not None:
+            return
+        left = [n for n in self.tasks if n not in self.done_at]
+        if not left:
+            self.stop_reason = "completed"
+            self.mission_time_s = max(self.done_at.values(), default=t)
+            return
+        held = {n for st in self.agents.values() if not st.failed for n in st.bundle}
+        live = [n for n, st in self.agents.items() if not st.failed]
+        if live and any(n in held for n in left):
+            self._orphan_since = None
+            return
+        if self._orphan_since is None:
+            self._orphan_since = t
+        elif t - self._orphan_since >= self.wcfg.orphan_grace_s or not live:
+            self.stop_reason = "unassignable"
+            self.mission_time_s = t
+
+    # -- summary -------------------------------------------------------------------------------------
+    def summary_extras(self) -> dict[str, Any]:
+        """What a distributed run adds to summary.json (docs/distributed.md "summary.json")."""
+        return {
+            "sync": {
+                "sync_s": self.wcfg.sync_s,
+                "points": self.sync_points,
+                "late_acks": self.late_acks,
+                "wait_wall_s": round(self.sync_wait_s, 3),
+            },
+            "done_twice": list(self.done_twice),
+            "detections": dict(self.detections),
+            "allocations": list(self.allocations),
+            "reports": dict(self.reports),
+        }
