@@ -247,7 +247,11 @@ def _run_mission(scenario: Scenario, out_dir: Path, opts: RunOptions) -> dict[st
     check_starts(scenario, terrain)
     out_dir = check_out_dir(out_dir)
     with RunFolder(out_dir, opts.command, RUN_OUTPUTS):  # makes and claims the folder
-        return _execute(scenario, out_dir, opts, terrain, policies, timer, wall0)
+        # [comm] transport = "zenoh": one process per agent, ended on every exit path (sim.distributed)
+        from sim.distributed.session import agent_processes
+
+        with agent_processes(scenario, out_dir) as dist:
+            return _execute(scenario, out_dir, opts, terrain, policies, timer, wall0, dist)
 
 
 def _execute(
@@ -258,8 +262,13 @@ def _execute(
     policies: dict[str, Any],
     timer: SectionTimer,
     wall0: float,
+    dist: Any = None,
 ) -> dict[str, Any]:
-    """Plan, build the world and run the loop (module docstring); write the outputs."""
+    """Plan, build the world and run the loop (module docstring); write the outputs.
+
+    ``dist``: the agent processes of a distributed run (sim.distributed.session); the world
+    participant then stands in for the MissionTask.
+    """
     from mission.plan import plan_mission, plan_to_json
     from models.scene import RobotPlacement, SceneOptions, TaskMarker
     from sim.follower import make_follower
@@ -288,9 +297,11 @@ def _execute(
         altitude = a.altitude if a.kind == "uav" else None
         followers[a.name] = make_follower(world, a.name, speed=a.speed, altitude=altitude)
     sensors = _make_sensors(world, scenario, opts)
-    task = MissionTask(
-        plan, followers, config=opts.mission, rng=live_rng, timer=timer, sensors=sensors, policies=policies
-    )
+    parts = {"rng": live_rng, "sensors": sensors, "policies": policies}
+    if dist is not None:  # the world participant of a distributed run
+        task = dist.world(plan, followers, mission=opts.mission, **parts)
+    else:
+        task = MissionTask(plan, followers, config=opts.mission, timer=timer, **parts)
     lidar_rng = live_rng.spawn(1)[0]
     lidar_every = world.rates.lidar_every
     scans_per_cloud = max(1, round(world.rates.lidar_hz / opts.cloud_hz))
@@ -460,6 +471,8 @@ def _execute(
             scenario, plan, task, world, stop_reason, interrupted, failure, wall, frames, opts, timer
         )
         summary["timing_s"]["total"] = round(wall, 3)
+        if dist is not None:
+            dist.add_to_summary(summary)
         if video is not None:  # the render process (in parallel): wall s drawing, CPU s by part
             summary["render_worker_busy_s"] = round(video.worker_busy_s, 3)
             summary["render_worker_cpu_s"] = video.worker_cpu_s

@@ -61,19 +61,20 @@ class AgentProcess:
     """Steps 2-4 of the module docstring for one agent."""
 
     def __init__(self, name: str, run_id: str, port: int, setup: dict[str, Any]) -> None:
-        from sim.distributed.wire import Bus
+        from sim.distributed.wire import Bus, ControlPlane
 
         self.name = name
         self.setup = setup
         self.bus = Bus.open(run_id, connect=port)
+        self.plane = ControlPlane(self.bus, run_id)
         self._states: queue.Queue[dict[str, Any] | None] = queue.Queue()
         factory = load_factory(setup["brain"])
         self.brain: Brain = factory(name, setup, self.bus)
-        keys = self.bus.keys
-        self.bus.subscribe(keys.state(name), lambda _a, m: self._states.put(m))
-        self.bus.subscribe(keys.control(), self._control)
+        keys = self.plane.keys
+        self.plane.on(keys.state(name), lambda _a, m: self._states.put(m))
+        self.plane.on(keys.control(), self._control)
         self.seq = 0
-        self.bus.token(keys.alive(name))
+        self.bus.declare_token(keys.alive(name))
 
     def _control(self, _agent: str, msg: dict[str, Any]) -> None:
         if msg.get("cmd") == "stop":
@@ -81,7 +82,7 @@ class AgentProcess:
 
     def run(self) -> int:
         """Serve sync points until the world stops the run or the robot fails; return the exit code."""
-        keys = self.bus.keys
+        keys = self.plane.keys
         while True:
             state = self._states.get()
             if state is None:
@@ -90,10 +91,10 @@ class AgentProcess:
             cmd, events = self.brain.step(float(state["t"]))
             if cmd is not None:
                 self.seq += 1
-                self.bus.put(keys.cmd(self.name), {**cmd, "t": state["t"], "seq": self.seq})
+                self.plane.put(keys.cmd(self.name), {**cmd, "t": state["t"], "seq": self.seq})
             for ev in events:
-                self.bus.put(keys.event(self.name), {**ev, "t": state["t"]})
-            self.bus.put(keys.ack(self.name), {"k": state["k"], "t": state["t"]})
+                self.plane.put(keys.event(self.name), {**ev, "t": state["t"]})
+            self.plane.put(keys.ack(self.name), {"k": state["k"], "t": state["t"]})
             if state.get("failure"):
                 return 0  # withdraw: closing the session takes the liveliness token away
 

@@ -1,7 +1,9 @@
 """A brain without consensus: the agent drives a fixed list of tasks in order and reports each one done.
 
 Used where the world participant and the process plumbing are under test and the allocation is
-not (tests/test_distributed_world.py): ``setup["bundles"][name]`` lists the agent's tasks; UAVs fly
+not (tests/test_distributed_world.py): ``setup["bundles"][name]`` lists the agent's tasks (absent:
+every agent plans the whole mission itself, mission.plan.plan_mission with the scenario's seed,
+and takes its own bundle: a replicated plan, no messages between agents); UAVs fly
 straight legs, UGVs drive the A* cells of mission.live.ugv_route on the scenario's grid, which the
 agent builds itself from the scenario (mission.plan.load_terrain / build_grid, the scenario's
 seed), as every robot loaded with the mission file would.
@@ -23,7 +25,12 @@ class ScriptedBrain:
         self.name = name
         self.agent = next(a for a in sc.agents if a.name == name)
         self.tasks = {t.name: t for t in sc.tasks}
-        self.bundle = list(setup.get("bundles", {}).get(name, []))
+        bundles = setup.get("bundles")
+        if bundles is None:  # the replicated plan: every agent plans the same mission from the same seed
+            from mission.plan import plan_mission
+
+            bundles = {n: list(ap.bundle) for n, ap in plan_mission(sc).agents.items()}
+        self.bundle = list(bundles.get(name, []))
         self.grid = _grid(sc) if self.agent.kind == "ugv" else None
         self.state: dict[str, Any] = {}
         self.sent: list | None = None

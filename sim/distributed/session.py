@@ -21,11 +21,12 @@ import secrets
 import shutil
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from sim.distributed.launcher import ProcessGroup, free_port
-from sim.distributed.wire import Bus
+from sim.distributed.wire import Bus, ControlPlane
 
 if TYPE_CHECKING:
     import numpy as np
@@ -35,6 +36,8 @@ if TYPE_CHECKING:
     from sim.distributed.world_node import WorldConfig, WorldParticipant
 
 STOP_GRACE_S = 1.0
+DEFAULT_BRAIN = "sim.distributed.scripted_brain:make"
+"""Factory of the agents' brains (sim.distributed.agent_node); the mission floor's brain once it exists."""
 """Wall seconds the agents get after 'stop' to close their sessions before the group ends them."""
 
 
@@ -55,7 +58,9 @@ class DistributedSession:
         self._tmp = Path(tempfile.mkdtemp(prefix="mps-dist-"))
         self.port = free_port()
         self.bus = Bus.open(self.run_id, listen=self.port)
-        self.group = ProcessGroup(grace_s=grace_s, log_dir=log_dir)
+        self.plane = ControlPlane(self.bus, self.run_id)
+        self.log_dir = log_dir or self._tmp / "logs"
+        self.group = ProcessGroup(grace_s=grace_s, log_dir=self.log_dir)
         self.node: WorldParticipant | None = None
         setup = {"scenario": scenario, "brain": brain, **(extra or {})}
         path = self._tmp / "setup.pkl"
@@ -81,14 +86,61 @@ class DistributedSession:
         rng: np.random.Generator,
         config: WorldConfig | None = None,
         mission: Any = None,
+        sensors: dict[str, Any] | None = None,
+        policies: dict[str, Any] | None = None,
+        ready_timeout_s: float | None = None,
     ) -> WorldParticipant:
-        """The world participant on this session's bus (sim.distributed.world_node)."""
+        """The world participant on this session's bus (sim.distributed.world_node), once all are up.
+
+        RunError when an agent process never comes up or ends first.
+        """
         from sim.distributed.world_node import WorldParticipant
 
         self.node = WorldParticipant(
-            plan, followers, self.bus, config=config, mission=mission, rng=rng, pids=self.pids
+            plan,
+            followers,
+            self.plane,
+            config=config,
+            mission=mission,
+            rng=rng,
+            pids=self.pids,
+            sensors=sensors,
+            policies=policies,
         )
+        self.node.wait_ready(ready_timeout_s, alive=self._children_alive)
         return self.node
+
+    def _children_alive(self) -> str | None:
+        """None while every agent process runs; else which ended and the end of its log."""
+        for n, rc in self.group.exit_codes().items():
+            if rc is not None:
+                log = self.log_dir / f"{n}.log"
+                tail = log.read_text(errors="replace").strip().splitlines()[-1:] if log.is_file() else []
+                return f"agent process {n!r} ended with status {rc} before the run began: {' '.join(tail)}"
+        return None
+
+    def add_to_summary(self, summary: dict[str, Any]) -> None:
+        """Add a distributed run's fields to ``summary`` (docs/distributed.md "summary.json").
+
+        ``transport``, ``messages``, each agent's ``pid``, the agents' own allocation (the plan's
+        in-process one moves to ``plan_allocation``), and the world's figures (``distributed``).
+        """
+        summary["transport"] = "zenoh"
+        for name, pid in self.pids.items():
+            if name in summary.get("agents", {}):
+                summary["agents"][name]["pid"] = pid
+        if self.node is None:
+            return
+        extras = self.node.summary_extras()
+        summary["messages"] = extras.pop("messages")
+        consensus = extras.pop("consensus")
+        if consensus is not None:
+            summary["consensus"] = consensus
+        alloc = extras.pop("allocation")
+        if alloc is not None:
+            summary["plan_allocation"] = summary.get("allocation")
+            summary["allocation"] = alloc
+        summary["distributed"] = extras
 
     def __enter__(self) -> DistributedSession:
         return self
@@ -100,7 +152,7 @@ class DistributedSession:
         """Tell the agents to stop, give them ``STOP_GRACE_S``, end the processes, close the bus."""
         with contextlib.suppress(Exception):
             if not self.bus.closed:
-                self.bus.put(self.bus.keys.control(), {"cmd": "stop"})
+                self.plane.put(self.plane.keys.control(), {"cmd": "stop"})
                 deadline = time.monotonic() + STOP_GRACE_S
                 while time.monotonic() < deadline and any(
                     c is None for c in self.group.exit_codes().values()
@@ -109,3 +161,24 @@ class DistributedSession:
         self.group.close()
         self.bus.close()
         shutil.rmtree(self._tmp, ignore_errors=True)
+
+
+def transport_of(scenario: Scenario) -> str:
+    """The scenario's ``[comm] transport`` (``inprocess`` when the key is absent)."""
+    comm = scenario.comm
+    net = getattr(comm, "network", None)
+    return str(getattr(net, "transport", None) or getattr(comm, "transport", "inprocess"))
+
+
+@contextlib.contextmanager
+def agent_processes(scenario: Scenario, out_dir: Path) -> Iterator[DistributedSession | None]:
+    """A :class:`DistributedSession` for a ``zenoh`` scenario, else None.
+
+    The processes end when the block does, however it ends. ``out_dir`` is the run's folder (the
+    agents write nothing there).
+    """
+    if transport_of(scenario) != "zenoh":
+        yield None
+        return
+    with DistributedSession(scenario, brain=DEFAULT_BRAIN) as ds:
+        yield ds

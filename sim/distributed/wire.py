@@ -4,10 +4,11 @@ API::
 
     bus = Bus.open(run_id, listen=port)                   # the world: listens on tcp/127.0.0.1:port
     bus = Bus.open(run_id, connect=port)                  # an agent process: connects to the world
-    bus.put(keys.state("ugv1"), {"t": 1.2, ...})          # msgpack, version field added
-    bus.subscribe(keys.ack("*"), callback)                # callback(key_suffix, message dict)
-    bus.token(keys.alive("ugv1"))                         # liveliness token (gone when the process is)
-    bus.watch_alive(callback)                             # callback(agent, alive: bool)
+    cp = ControlPlane(bus, run_id)                        # dict messages over any transport
+    cp.put(cp.keys.state("ugv1"), {"t": 1.2, ...})        # msgpack, version field added
+    cp.on(cp.keys.ack("*"), callback)                     # callback(last key chunk, message dict)
+    bus.declare_token(cp.keys.alive("ugv1"))              # liveliness token (gone with the process)
+    cp.on_alive(callback)                                 # callback(agent, alive: bool)
     bus.close()
 
 Every process is a Zenoh *peer* on loopback: multicast scouting is off (no network beyond
@@ -101,14 +102,18 @@ def zenoh_config(listen: int | None = None, connect: int | None = None) -> Any:
 
 
 class Bus:
-    """One process's Zenoh session with the run's keys (module docstring)."""
+    """One process's Zenoh session (module docstring); the Transport methods of mission.distributed.
+
+    ``publish(key, bytes)``, ``subscribe(expr, callback(key, bytes))``, ``declare_token(key)``,
+    ``watch_liveliness(expr, callback(key, alive))``, ``poll()`` and ``close()``: callbacks run on
+    Zenoh's threads, so ``poll`` has nothing to run.
+    """
 
     def __init__(self, session: Any, keys: Keys) -> None:
         self.session = session
         self.keys = keys
         self._pubs: dict[str, Any] = {}
-        self._subs: list[Any] = []
-        self._tokens: list[Any] = []
+        self._decl: list[Any] = []
         self._lock = threading.Lock()
         self.closed = False
 
@@ -123,46 +128,86 @@ class Bus:
             raise RunError(f"zenoh: cannot open a peer session on 127.0.0.1 ({exc})") from exc
         return cls(session, Keys(run_id))
 
-    def put(self, key: str, msg: dict[str, Any]) -> None:
-        """Publish ``msg`` (msgpack) on ``key``; a declared publisher is kept per key."""
+    def publish(self, key: str, payload: bytes) -> None:
+        """Publish ``payload`` on ``key``; a declared publisher is kept per key."""
         with self._lock:
             pub = self._pubs.get(key)
             if pub is None:
                 pub = self._pubs[key] = self.session.declare_publisher(key)
-        pub.put(encode(msg))
+        pub.put(payload)
 
-    def subscribe(self, key: str, callback: Callable[[str, dict[str, Any]], None]) -> None:
-        """Call ``callback(last key segment, message)`` for each message on ``key`` (Zenoh's thread)."""
+    def subscribe(self, key_expr: str, callback: Callable[[str, bytes], None]) -> Any:
+        """Call ``callback(key, payload)`` for each sample on a key matching ``key_expr``."""
 
         def on_sample(sample: Any) -> None:
-            with contextlib.suppress(RunError):
-                k = str(sample.key_expr)
-                callback(k.rsplit("/", 1)[-1], decode(bytes(sample.payload.to_bytes())))
+            callback(str(sample.key_expr), bytes(sample.payload.to_bytes()))
 
-        self._subs.append(self.session.declare_subscriber(key, on_sample))
+        sub = self.session.declare_subscriber(key_expr, on_sample)
+        self._decl.append(sub)
+        return sub
 
-    def token(self, key: str) -> None:
+    def declare_token(self, key: str) -> Any:
         """Declare a liveliness token on ``key`` for the session's lifetime."""
-        self._tokens.append(self.session.liveliness().declare_token(key))
+        tok = self.session.liveliness().declare_token(key)
+        self._decl.append(tok)
+        return tok
 
-    def watch_alive(self, callback: Callable[[str, bool], None]) -> None:
-        """Call ``callback(agent, alive)`` as agents' liveliness tokens appear (True) or vanish (False)."""
+    def watch_liveliness(self, key_expr: str, callback: Callable[[str, bool], None]) -> Any:
+        """Call ``callback(key, alive)`` for tokens matching ``key_expr``: those alive, then changes."""
         import zenoh
 
         def on_sample(sample: Any) -> None:
-            agent = str(sample.key_expr).rsplit("/", 1)[-1]
-            callback(agent, sample.kind == zenoh.SampleKind.PUT)
+            callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
 
-        sub = self.session.liveliness().declare_subscriber(self.keys.alive("*"), on_sample, history=True)
-        self._subs.append(sub)
+        sub = self.session.liveliness().declare_subscriber(key_expr, on_sample, history=True)
+        self._decl.append(sub)
+        return sub
+
+    def poll(self) -> int:
+        """Callbacks run on Zenoh's threads: nothing to run here."""
+        return 0
 
     def close(self) -> None:
         """Undeclare everything and close the session (idempotent)."""
         if self.closed:
             return
         self.closed = True
-        for obj in [*self._tokens, *self._subs, *self._pubs.values()]:
+        for obj in [*self._decl, *self._pubs.values()]:
             with contextlib.suppress(Exception):
                 obj.undeclare()
         with contextlib.suppress(Exception):
             self.session.close()
+
+
+def last_chunk(key: str) -> str:
+    """The last ``/`` chunk of a key (the agent's name in ``state/<agent>``, ``alive/<agent>``...)."""
+    return key.rsplit("/", 1)[-1]
+
+
+class ControlPlane:
+    """The control-plane messages of one run over a transport: dict in, msgpack out (module docstring)."""
+
+    def __init__(self, transport: Any, run_id: str) -> None:
+        self.transport = transport
+        self.keys = Keys(run_id)
+
+    def put(self, key: str, msg: dict[str, Any]) -> None:
+        """Publish ``msg`` on ``key``."""
+        self.transport.publish(key, encode(msg))
+
+    def on(self, key_expr: str, callback: Callable[[str, dict[str, Any]], None]) -> None:
+        """Call ``callback(last key chunk, message)`` for each message on ``key_expr``; bad ones dropped."""
+
+        def on_payload(key: str, payload: bytes) -> None:
+            with contextlib.suppress(RunError):
+                callback(last_chunk(key), decode(payload))
+
+        self.transport.subscribe(key_expr, on_payload)
+
+    def on_alive(self, callback: Callable[[str, bool], None]) -> None:
+        """Call ``callback(agent, alive)`` as agents' liveliness tokens appear or vanish."""
+        self.transport.watch_liveliness(self.keys.alive("*"), lambda k, a: callback(last_chunk(k), a))
+
+    def poll(self) -> int:
+        """Run the transport's pending callbacks on this thread."""
+        return int(self.transport.poll())

@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sim.distributed.wire import Bus
+from sim.distributed.wire import ControlPlane
 from sim.mission_task import MissionConfig, MissionTask
 
 if TYPE_CHECKING:
@@ -81,7 +81,7 @@ class WorldParticipant(MissionTask):
         plan: the scenario's plan: the grid, the tasks and the agents (its allocation is only the
             in-process reference; the agents make their own).
         followers: name -> follower of every robot.
-        bus: the world's Zenoh session (sim.distributed.wire.Bus, listening).
+        plane: the control plane over the world's transport (sim.distributed.wire.ControlPlane).
         config: :class:`WorldConfig`; ``mission`` the MissionConfig of the reflexes and limits.
         rng: generator (unused by the world's rules; MissionTask's signature).
     """
@@ -90,15 +90,17 @@ class WorldParticipant(MissionTask):
         self,
         plan: Plan,
         followers: dict[str, Any],
-        bus: Bus,
+        plane: ControlPlane,
         *,
         config: WorldConfig | None = None,
         mission: MissionConfig | None = None,
         rng: np.random.Generator,
         pids: dict[str, int] | None = None,
+        sensors: dict[str, Any] | None = None,
+        policies: dict[str, Any] | None = None,
     ) -> None:
-        super().__init__(plan, followers, config=mission, rng=rng)
-        self.bus = bus
+        super().__init__(plan, followers, config=mission, rng=rng, sensors=sensors, policies=policies)
+        self.plane = plane
         self.wcfg = config or WorldConfig()
         self.pids = dict(pids or {})
         for st in self.agents.values():
@@ -123,12 +125,15 @@ class WorldParticipant(MissionTask):
         self.detections: dict[str, dict] = {}
         self.allocations: list[dict] = []
         self.reports: dict[str, dict] = {}
+        self.traffic: dict[str, dict] = {}  # agent -> its latest message counts (sent, received, lost)
+        self.consensus: dict[str, dict] = {}  # agent -> its brain's consensus figures
+        self.first_bundles: dict[str, list[str]] = {}
         self._orphan_since: float | None = None
-        keys = bus.keys
-        bus.subscribe(keys.ack("*"), lambda a, m: self._post("ack", a, m))
-        bus.subscribe(keys.cmd("*"), lambda a, m: self._post("cmd", a, m))
-        bus.subscribe(keys.event("*"), lambda a, m: self._post("event", a, m))
-        bus.watch_alive(self._on_alive)
+        keys = plane.keys
+        plane.on(keys.ack("*"), lambda a, m: self._post("ack", a, m))
+        plane.on(keys.cmd("*"), lambda a, m: self._post("cmd", a, m))
+        plane.on(keys.event("*"), lambda a, m: self._post("event", a, m))
+        plane.on_alive(self._on_alive)
 
     # -- Zenoh threads -------------------------------------------------------------------------------
     def _post(self, kind: str, agent: str, msg: dict) -> None:
@@ -138,6 +143,10 @@ class WorldParticipant(MissionTask):
             if kind == "ack":
                 self._acks[agent] = max(self._acks.get(agent, -1), int(msg.get("k", -1)))
                 self._last_ack_wall[agent] = time.monotonic()
+                if isinstance(msg.get("traffic"), dict):
+                    self.traffic[agent] = msg["traffic"]
+                if isinstance(msg.get("consensus"), dict):
+                    self.consensus[agent] = msg["consensus"]
             else:
                 self._inbox.append((kind, agent, msg))
             self._cv.notify_all()
@@ -155,19 +164,38 @@ class WorldParticipant(MissionTask):
             self._cv.notify_all()
 
     # -- start ---------------------------------------------------------------------------------------
-    def wait_ready(self, timeout_s: float | None = None) -> None:
-        """Block until every agent has declared its liveliness token (RunError after the timeout)."""
+    def wait_ready(self, timeout_s: float | None = None, *, alive: Any = None) -> None:
+        """Block until every agent has declared its liveliness token.
+
+        RunError after ``timeout_s`` (default ``startup_timeout_s``), or as soon as ``alive()``
+        (optional) returns a reason: an agent process that ended first.
+        """
         from models.errors import RunError
 
         limit = self.wcfg.startup_timeout_s if timeout_s is None else timeout_s
         deadline = time.monotonic() + limit
-        with self._cv:
-            while self._ever_alive != set(self.agents):
+        while not self._wait(
+            lambda: self._ever_alive == set(self.agents), min(deadline, time.monotonic() + 0.5)
+        ):
+            dead = alive() if alive is not None else None
+            if dead:
+                raise RunError(f"distributed run: {dead}")
+            if time.monotonic() >= deadline:
+                missing = sorted(set(self.agents) - self._ever_alive)
+                raise RunError(f"distributed run: agents {missing} never came up within {limit:g} s")
+
+    def _wait(self, done: Any, deadline: float) -> bool:
+        """Run the transport's callbacks until ``done()`` or ``deadline`` (monotonic s); return done()."""
+        while True:
+            ran = self.plane.poll()
+            with self._cv:
+                if done():
+                    return True
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    missing = sorted(set(self.agents) - self._ever_alive)
-                    raise RunError(f"distributed run: agents {missing} never came up within {limit:g} s")
-                self._cv.wait(min(left, 0.5))
+                    return False
+                if not ran:  # callbacks on other threads notify; a polled transport is polled again soon
+                    self._cv.wait(min(left, 0.001))
 
     # -- hooks ---------------------------------------------------------------------------------------
     def initialize_episode(self, world: World) -> None:
@@ -243,18 +271,17 @@ class WorldParticipant(MissionTask):
         self._handle_lost(world)
         live = [n for n in self.agents if n in self._alive and n not in self._lost]
         for n in live:
-            self.bus.put(self.bus.keys.state(n), self._state(world, n))
+            self.plane.put(self.plane.keys.state(n), self._state(world, n))
         limit = self.wcfg.startup_timeout_s if first else self.wcfg.ack_timeout_s
         t0 = time.monotonic()
         deadline = t0 + limit
+
+        def waiting() -> list[str]:
+            return [n for n in live if self._acks.get(n, -1) < self.k and n in self._alive]
+
+        self._wait(lambda: not waiting(), deadline)
         with self._cv:
-            while True:
-                waiting = [n for n in live if self._acks.get(n, -1) < self.k and n in self._alive]
-                left = deadline - time.monotonic()
-                if not waiting or left <= 0:
-                    break
-                self._cv.wait(min(left, 0.5))
-            self.late_acks += len(waiting)
+            self.late_acks += len(waiting())
             inbox = list(self._inbox)
             self._inbox.clear()
         self.sync_wait_s += time.monotonic() - t0
@@ -284,6 +311,7 @@ class WorldParticipant(MissionTask):
             return
         self._applied_seq[name] = seq
         st.bundle = [b for b in cmd.get("bundle", []) if b in self.tasks and b not in self.done_at]
+        self.first_bundles.setdefault(name, list(st.bundle))
         route = cmd.get("route")
         f = self.followers[name]
         if route is None or len(route) == 0:
@@ -391,8 +419,24 @@ class WorldParticipant(MissionTask):
 
     # -- summary -------------------------------------------------------------------------------------
     def summary_extras(self) -> dict[str, Any]:
-        """What a distributed run adds to summary.json (docs/distributed.md "summary.json")."""
+        """What a distributed run adds to summary.json (docs/distributed.md "summary.json").
+
+        ``messages``: the agents' radio traffic summed (each agent's counts at its last ack);
+        ``consensus``: the slowest agent's consensus time and each agent's figures (None when the
+        brains report none); ``allocation``: each agent's first commanded bundle (None before any).
+        """
+        totals = {"sent": 0, "received": 0, "lost": 0}
+        for counts in self.traffic.values():
+            for k in totals:
+                totals[k] += int(counts.get(k, 0))
+        consensus = None
+        if self.consensus:
+            times = [c.get("time_s") for c in self.consensus.values() if c.get("time_s") is not None]
+            consensus = {"time_s": max(times) if times else None, "agents": dict(self.consensus)}
         return {
+            "messages": {**totals, "agents": dict(self.traffic)},
+            "consensus": consensus,
+            "allocation": {n: b for n, b in self.first_bundles.items() if b} if self.first_bundles else None,
             "sync": {
                 "sync_s": self.wcfg.sync_s,
                 "points": self.sync_points,
