@@ -59,12 +59,9 @@ def _parent(ending: str) -> subprocess.Popen:
                 for k in range(3):
                     g.start(f"c{{k}}", ["-c", {CHILD!r}])
                 print(" ".join(str(p) for p in g.pids().values()), flush=True)
+                time.sleep(0.5 if {ending!r} in ("normal", "error") else 60)  # the test sees them run
                 if {ending!r} == "error":
                     raise RuntimeError("boom")
-                if {ending!r} == "normal":
-                    time.sleep(0.3)
-                else:
-                    time.sleep(60)
         except KeyboardInterrupt:
             sys.exit(130)
         """

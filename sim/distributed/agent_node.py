@@ -1,26 +1,25 @@
 """One agent's OS process in a distributed run: its brain between its robot and the other agents.
 
-Run by sim.distributed.launcher (never by hand in a run, though it runs alone for debugging)::
+Run by sim.distributed.session through sim.distributed.launcher::
 
-    python -m sim.distributed.agent_node --run RUN --port PORT --name ugv1 --setup SETUP.pkl
+    python -m sim.distributed.agent_node --run RUN --connect tcp/127.0.0.1:PORT --name ugv1 --setup SETUP.pkl
 
-``SETUP.pkl`` (written by the parent, sim.distributed.session) holds the validated scenario and
-the brain's settings: the mission file every robot is loaded with, not the world's memory. The
+``SETUP.pkl`` (written by the parent) holds the validated scenario, the brain's factory
+(``module:function``, called with ``(name, setup)``, returning a mission.distributed.node.Brain)
+and the network seed: the mission file every robot is loaded with, never the world's memory. The
 process (docs/distributed.md "Agent process"):
 
 1. guards its parent (sim.distributed.launcher.guard_parent) and handles SIGINT/SIGTERM
-   (models.signals): any exit closes the Zenoh session, which withdraws its liveliness token;
-2. opens its Zenoh peer session (sim.distributed.wire.Bus, connected to the world's port) and
-   declares its liveliness token ``alive/<name>``;
-3. on each ``state/<name>`` from the world (sync point k, sim time t): hands the state to its
-   brain, lets the brain act (:meth:`Brain.step`), publishes the brain's robot command
-   (``cmd/<name>``) when it changed and its events (``event/<name>``), then acks k;
-4. ends when the world says ``stop`` on ``control`` or its robot is reported failed (then it
-   withdraws, so the others see the token vanish exactly as for a killed process).
-
-The brain is any object with the :class:`Brain` methods; ``setup["brain"]`` names its factory
-(``module:function``, called with ``(name, setup, radio)``), where ``radio`` is what the brain
-uses to talk to the other agents.
+   (models.signals); any exit closes its Zenoh session, which withdraws its liveliness token;
+2. opens a ZenohTransport peer connected to the world's endpoint, wraps it in the network model
+   for the radio (mission.distributed.network) and runs its brain in a mission.distributed.node
+   Node on a ManualClock. Its robot's keys (``robot/<name>/state`` and ``/cmd``) bypass the
+   network model: they are the robot's onboard link (:class:`OnboardSplit`);
+3. for each RobotState the world publishes at a sync point (sim time t): advances its clock to
+   t, hands the state to the brain, runs what the radio delivered by t, and acks t
+   (``mps/<run>/sim/ack/<name>``, with its traffic counts) after everything the brain sent;
+4. ends on the world's ``stop``, or when its robot's state says ``braking`` (the world saw it
+   fail): it withdraws, so the others see its token vanish exactly as for a killed process.
 """
 
 from __future__ import annotations
@@ -32,23 +31,10 @@ import queue
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
+from mission.distributed.transport import Handle, LivelinessCallback, MessageCallback, Transport
 from sim.distributed.launcher import guard_parent
-
-
-class Brain(Protocol):
-    """What the agent process needs of a brain (the mission floor's agent)."""
-
-    def on_state(self, state: dict[str, Any]) -> None:
-        """Its robot's state at a sync point (sim.distributed.world_node "States")."""
-
-    def step(self, t: float) -> tuple[dict[str, Any] | None, list[dict[str, Any]]]:
-        """Act at sim time ``t``: return (the robot command if it changed, else None; events)."""
-        ...
-
-    def close(self) -> None:
-        """The run ended: release what it holds."""
 
 
 def load_factory(spec: str) -> Any:
@@ -57,53 +43,126 @@ def load_factory(spec: str) -> Any:
     return getattr(importlib.import_module(module), func)
 
 
+class _Held(Handle):
+    def __init__(self, table: list, item: Any) -> None:
+        self.table, self.item = table, item
+
+    def undeclare(self) -> None:
+        if self.item in self.table:
+            self.table.remove(self.item)
+
+
+class OnboardSplit(Transport):
+    """The brain's transport: its robot's state/command keys on board, everything else by radio.
+
+    ``raw`` is the process's ZenohTransport, ``radio`` the network-modelled wrapper of it.
+    Subscriptions to the robot's state are not made on Zenoh: the agent loop delivers each state
+    itself (:meth:`deliver_state`) after advancing the clock to its time.
+    """
+
+    def __init__(self, raw: Transport, radio: Transport, state_key: str, cmd_key: str) -> None:
+        self.name = raw.name
+        self.raw, self.radio = raw, radio
+        self.state_key, self.cmd_key = state_key, cmd_key
+        self.state_callbacks: list[MessageCallback] = []
+
+    def publish(self, key: str, payload: bytes) -> None:
+        """The robot's commands go on board, the rest by radio."""
+        (self.raw if key == self.cmd_key else self.radio).publish(key, payload)
+
+    def subscribe(self, key_expr: str, callback: MessageCallback) -> Handle:
+        """The robot's state is delivered by the agent loop; every other key comes by radio."""
+        if key_expr == self.state_key:
+            self.state_callbacks.append(callback)
+            return _Held(self.state_callbacks, callback)
+        return self.radio.subscribe(key_expr, callback)
+
+    def declare_token(self, key: str) -> Handle:
+        """Liveliness is Zenoh's (never modelled)."""
+        return self.raw.declare_token(key)
+
+    def watch_liveliness(self, key_expr: str, callback: LivelinessCallback) -> Handle:
+        """Liveliness is Zenoh's (never modelled)."""
+        return self.raw.watch_liveliness(key_expr, callback)
+
+    def deliver_state(self, payload: bytes) -> None:
+        """Hand a RobotState payload to the brain's subscription."""
+        for cb in list(self.state_callbacks):
+            cb(self.state_key, payload)
+
+    def poll(self) -> int:
+        """Run what Zenoh has delivered (the radio schedules it on the clock)."""
+        return self.raw.poll()
+
+    def close(self) -> None:
+        """Close the Zenoh session (the token goes with it)."""
+        self.raw.close()
+
+
 class AgentProcess:
     """Steps 2-4 of the module docstring for one agent."""
 
-    def __init__(self, name: str, run_id: str, port: int, setup: dict[str, Any]) -> None:
-        from sim.distributed.wire import Bus, ControlPlane
+    def __init__(self, name: str, run: str, connect: str, setup: dict[str, Any]) -> None:
+        from mission.distributed import keys
+        from mission.distributed.clock import ManualClock
+        from mission.distributed.network import NetworkModel
+        from mission.distributed.node import Node
+        from mission.distributed.zenoh_transport import ZenohTransport
+        from sim.distributed.wire import ControlPlane
 
         self.name = name
-        self.setup = setup
-        self.bus = Bus.open(run_id, connect=port)
-        self.plane = ControlPlane(self.bus, run_id)
-        self._states: queue.Queue[dict[str, Any] | None] = queue.Queue()
-        factory = load_factory(setup["brain"])
-        self.brain: Brain = factory(name, setup, self.bus)
-        keys = self.plane.keys
-        self.plane.on(keys.state(name), lambda _a, m: self._states.put(m))
-        self.plane.on(keys.control(), self._control)
-        self.seq = 0
-        self.bus.declare_token(keys.alive(name))
-
-    def _control(self, _agent: str, msg: dict[str, Any]) -> None:
-        if msg.get("cmd") == "stop":
-            self._states.put(None)
+        sc = setup["scenario"]
+        self.clock = ManualClock()
+        self.raw = ZenohTransport(name, connect=[connect])
+        self.radio = NetworkModel(sc.comm.network, int(setup["network_seed"])).wrap(self.raw, self.clock)
+        self.transport = OnboardSplit(
+            self.raw, self.radio, keys.robot_state(run, name), keys.command(run, name)
+        )
+        self.plane = ControlPlane(self.raw, run)
+        self._inbox: queue.Queue[bytes | None] = queue.Queue()
+        session = self.raw.session  # wake-ups straight from Zenoh's thread: a blocking queue
+        self._subs = [
+            session.declare_subscriber(
+                keys.robot_state(run, name), lambda s: self._inbox.put(s.payload.to_bytes())
+            ),
+            session.declare_subscriber(self.plane.keys.control(), lambda _s: self._inbox.put(None)),
+        ]
+        self.brain = load_factory(setup["brain"])(name, setup)
+        self.node = Node(self.brain, self.transport, self.clock, run=run)
+        self.node.start()
 
     def run(self) -> int:
         """Serve sync points until the world stops the run or the robot fails; return the exit code."""
-        keys = self.plane.keys
+        from mission.distributed.messages import RobotState, decode
+
         while True:
-            state = self._states.get()
-            if state is None:
+            payload = self._inbox.get()
+            if payload is None:
                 return 0
-            self.brain.on_state(state)
-            cmd, events = self.brain.step(float(state["t"]))
-            if cmd is not None:
-                self.seq += 1
-                self.plane.put(keys.cmd(self.name), {**cmd, "t": state["t"], "seq": self.seq})
-            for ev in events:
-                self.plane.put(keys.event(self.name), {**ev, "t": state["t"]})
-            self.plane.put(keys.ack(self.name), {"k": state["k"], "t": state["t"]})
-            if state.get("failure"):
+            state = decode(payload)
+            if not isinstance(state, RobotState):
+                continue
+            t = max(float(state.t), self.clock.now())
+            self.clock.advance(t)
+            self.transport.deliver_state(payload)
+            self.transport.poll()
+            self.clock.advance(t)
+            ack: dict[str, Any] = {"t": float(state.t), "traffic": self.radio.traffic.as_dict()}
+            report = getattr(self.brain, "consensus_report", None)
+            if callable(report):
+                ack["consensus"] = report()
+            self.plane.put(self.plane.keys.ack(self.name), ack)
+            if state.braking:
                 return 0  # withdraw: closing the session takes the liveliness token away
 
     def close(self) -> None:
-        """Close the brain and the session (the token goes with it)."""
-        try:
-            self.brain.close()
-        finally:
-            self.bus.close()
+        """Stop the node (its transport closes and the liveliness token goes)."""
+        for sub in self._subs:
+            try:
+                sub.undeclare()
+            except Exception:  # the session may be closing already
+                pass
+        self.node.stop()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -113,7 +172,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m sim.distributed.agent_node")
     p.add_argument("--run", required=True)
-    p.add_argument("--port", type=int, required=True)
+    p.add_argument("--connect", required=True)
     p.add_argument("--name", required=True)
     p.add_argument("--setup", type=Path, required=True)
     args = p.parse_args(argv)
@@ -121,7 +180,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         node = None
         try:
             setup = pickle.loads(args.setup.read_bytes())
-            node = AgentProcess(args.name, args.run, args.port, setup)
+            node = AgentProcess(args.name, args.run, args.connect, setup)
             return node.run()
         except KeyboardInterrupt:
             return 130

@@ -205,12 +205,3 @@ def guard_parent() -> None:
         os._exit(1)
 
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 free at the time of the call (for the world's Zenoh listener)."""
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])

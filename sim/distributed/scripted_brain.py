@@ -18,11 +18,18 @@ import numpy as np
 
 
 class ScriptedBrain:
-    """Drive ``bundle`` in order; report ``done`` once within a task's radius (2-D metres)."""
+    """Drive ``bundle`` in order; drop a task once within its radius (2-D metres) and re-route.
 
-    def __init__(self, name: str, setup: dict[str, Any], _radio: Any) -> None:
+    A mission.distributed.node.Brain: it reads only its robot's RobotState and sends only
+    RouteCommand; it never talks to the other agents.
+    """
+
+    period_s = 0.0
+
+    def __init__(self, name: str, setup: dict[str, Any]) -> None:
         sc = setup["scenario"]
         self.name = name
+        self.run = setup["run"]
         self.agent = next(a for a in sc.agents if a.name == name)
         self.tasks = {t.name: t for t in sc.tasks}
         bundles = setup.get("bundles")
@@ -32,45 +39,59 @@ class ScriptedBrain:
             bundles = {n: list(ap.bundle) for n, ap in plan_mission(sc).agents.items()}
         self.bundle = list(bundles.get(name, []))
         self.grid = _grid(sc) if self.agent.kind == "ugv" else None
-        self.state: dict[str, Any] = {}
-        self.sent: list | None = None
-        self.done: list[str] = []
+        self.sent: list[str] | None = None
 
-    def on_state(self, state: dict[str, Any]) -> None:
-        """Keep the latest robot state."""
-        self.state = state
+    def subscriptions(self) -> list[str]:
+        """Its robot's state only."""
+        from mission.distributed import keys
 
-    def _route(self) -> list[list[float]]:
+        return [keys.robot_state(self.run, self.name)]
+
+    def start(self, now: float) -> list:
+        """Nothing before the first state."""
+        return []
+
+    def on_peer(self, name: str, alive: bool, now: float) -> list:
+        """The others do not matter to a script."""
+        return []
+
+    def wake(self, now: float) -> list:
+        """No timers."""
+        return []
+
+    def _route(self, state: Any) -> list[tuple[float, float]]:
         pts = [self.tasks[n].position for n in self.bundle]
         if self.grid is None or not pts:
-            return [list(p) for p in pts]
+            return [tuple(p) for p in pts]
         from mission.grid import center_of
         from mission.live import ugv_route
         from mission.plan import LegPlanner
 
-        here = tuple(self.state["cell"])
+        here = tuple(state.cell)
         goals = [(n, self.grid.cell_of(*self.tasks[n].position)) for n in self.bundle]
         cells, _, _, _ = ugv_route(LegPlanner(self.grid), here, goals)
-        return [list(center_of(r, c, self.grid.cell_size)) for r, c in cells[1:]] or [list(pts[-1])]
+        return [center_of(r, c, self.grid.cell_size) for r, c in cells[1:]] or [tuple(pts[-1])]
 
-    def step(self, t: float) -> tuple[dict[str, Any] | None, list[dict[str, Any]]]:
-        """Report tasks reached; send a new route when the bundle changed."""
-        events = []
-        x, y = self.state["xyz"][:2]
+    def on_message(self, msg: Any, now: float) -> list:
+        """On its robot's state: drop the tasks reached; send a route when the bundle changed."""
+        from mission.distributed import keys
+        from mission.distributed.messages import RobotState, RouteCommand
+
+        if not isinstance(msg, RobotState):
+            return []
+        x, y = msg.position[:2]
         for n in list(self.bundle):
             tx, ty = self.tasks[n].position
             if math.hypot(tx - x, ty - y) <= self.tasks[n].radius:
                 self.bundle.remove(n)
-                self.done.append(n)
-                events.append({"kind": "done", "task": n})
-        route = self._route() if self.bundle else None
-        if self.sent is not None and events == [] and self.sent == [self.bundle]:
-            return None, events
-        self.sent = [list(self.bundle)]
-        return {"route": route, "bundle": list(self.bundle)}, events
-
-    def close(self) -> None:
-        """Nothing to release."""
+        if self.sent == self.bundle:
+            return []
+        self.sent = list(self.bundle)
+        route = self._route(msg) if self.bundle else []
+        cmd = RouteCommand(
+            t=now, sender=self.name, robot=self.name, waypoints=tuple(route), tasks=tuple(self.bundle)
+        )
+        return [(keys.command(self.run, self.name), cmd)]
 
 
 def _grid(scenario: Any) -> Any:
@@ -82,6 +103,6 @@ def _grid(scenario: Any) -> Any:
     return build_grid(scenario, terrain, r_grid)
 
 
-def make(name: str, setup: dict[str, Any], radio: Any) -> ScriptedBrain:
+def make(name: str, setup: dict[str, Any]) -> ScriptedBrain:
     """Factory named by ``setup["brain"] = "sim.distributed.scripted_brain:make"``."""
-    return ScriptedBrain(name, setup, radio)
+    return ScriptedBrain(name, setup)

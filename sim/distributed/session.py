@@ -8,7 +8,8 @@ API::
         ... the episode loop on ``node`` ...
     # leaving the block: 'stop' to every agent, then sim.distributed.launcher.ProcessGroup.close
 
-The parent opens the world's Zenoh session listening on a free port of 127.0.0.1, writes the
+The parent opens the world's Zenoh session (mission.distributed.zenoh_transport.ZenohTransport)
+listening on a free port of 127.0.0.1: the rendezvous every agent connects to. It writes the
 agents' setup (the scenario and ``extra``) into a private temporary folder, and starts one
 ``python -m sim.distributed.agent_node`` per agent. ``pids`` names each agent's process.
 """
@@ -25,8 +26,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sim.distributed.launcher import ProcessGroup, free_port
-from sim.distributed.wire import Bus, ControlPlane
+from sim.distributed.launcher import ProcessGroup
+from sim.distributed.wire import ControlPlane
 
 if TYPE_CHECKING:
     import numpy as np
@@ -54,24 +55,36 @@ class DistributedSession:
         grace_s: float = 3.0,
     ) -> None:
         self.scenario = scenario
+        from mission.distributed.zenoh_transport import ZenohTransport
+
         self.run_id = secrets.token_hex(4)
         self._tmp = Path(tempfile.mkdtemp(prefix="mps-dist-"))
-        self.port = free_port()
-        self.bus = Bus.open(self.run_id, listen=self.port)
-        self.plane = ControlPlane(self.bus, self.run_id)
+        self.transport = ZenohTransport("world")  # listens on a free loopback port: the rendezvous
+        self.plane = ControlPlane(self.transport, self.run_id)
         self.log_dir = log_dir or self._tmp / "logs"
         self.group = ProcessGroup(grace_s=grace_s, log_dir=self.log_dir)
         self.node: WorldParticipant | None = None
-        setup = {"scenario": scenario, "brain": brain, **(extra or {})}
+        setup = {
+            "scenario": scenario,
+            "brain": brain,
+            "network_seed": scenario.seed,
+            "run": self.run_id,
+            **(extra or {}),
+        }
         path = self._tmp / "setup.pkl"
         path.write_bytes(pickle.dumps(setup))
         try:
             for a in scenario.agents:
-                argv = ["-m", "sim.distributed.agent_node", "--run", self.run_id, "--port", str(self.port)]
+                argv = ["-m", "sim.distributed.agent_node", "--run", self.run_id, "--connect", self.endpoint]
                 self.group.start(a.name, [*argv, "--name", a.name, "--setup", str(path)])
         except BaseException:
             self.close()
             raise
+
+    @property
+    def endpoint(self) -> str:
+        """The world's Zenoh endpoint every agent connects to."""
+        return self.transport.endpoint
 
     @property
     def pids(self) -> dict[str, int]:
@@ -151,7 +164,7 @@ class DistributedSession:
     def close(self) -> None:
         """Tell the agents to stop, give them ``STOP_GRACE_S``, end the processes, close the bus."""
         with contextlib.suppress(Exception):
-            if not self.bus.closed:
+            if not self.transport.closed:
                 self.plane.put(self.plane.keys.control(), {"cmd": "stop"})
                 deadline = time.monotonic() + STOP_GRACE_S
                 while time.monotonic() < deadline and any(
@@ -159,15 +172,13 @@ class DistributedSession:
                 ):
                     time.sleep(0.02)
         self.group.close()
-        self.bus.close()
+        self.transport.close()
         shutil.rmtree(self._tmp, ignore_errors=True)
 
 
 def transport_of(scenario: Scenario) -> str:
     """The scenario's ``[comm] transport`` (``inprocess`` when the key is absent)."""
-    comm = scenario.comm
-    net = getattr(comm, "network", None)
-    return str(getattr(net, "transport", None) or getattr(comm, "transport", "inprocess"))
+    return scenario.comm.network.transport
 
 
 @contextlib.contextmanager

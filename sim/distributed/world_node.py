@@ -2,7 +2,7 @@
 
 API (the runner calls the same hooks as on sim.mission_task.MissionTask)::
 
-    node = WorldParticipant(plan, followers, bus, agents=names, config=WorldConfig())
+    node = WorldParticipant(plan, followers, plane, rng=rng, config=WorldConfig())
     node.wait_ready()                 # every agent process has declared its liveliness token
     node.initialize_episode(world)    # sync point 0: first states out, first commands in
     node.before_step(world); world.step_control(); node.after_step(world)   # every control tick
@@ -11,27 +11,29 @@ API (the runner calls the same hooks as on sim.mission_task.MissionTask)::
 What the world does (docs/distributed.md "World participant"):
 
 - **States.** At every sync point (each ``sync_s`` of sim time) it publishes each live robot's
-  state to that robot's agent only (``state/<agent>``: sim time, sync index, pose, yaw, roll,
-  pitch, velocity, its cell on the grid, whether its route is done, a failure the world saw).
-- **Commands.** An agent sends ``cmd/<agent>``: a route (x, y points, metres) or ``None`` (brake),
-  and its current bundle. The robot's onboard follower (sim.follower, 50 Hz) drives the route;
-  the keep-out reflex of MissionTask (a UGV brakes while another stands in its lane) stays on
-  board, as on a real robot.
-- **Synchronisation.** After publishing the states of sync point k the world waits until every
-  live agent has acknowledged k (``ack/<agent>``, sent after its commands), at most
-  ``ack_timeout_s`` wall seconds (the first point: ``startup_timeout_s``); a late agent is
-  counted (``late_acks``) and the world goes on. Commands are applied at the sync point, in the
-  order of the agents' names, so the physics never runs more than ``sync_s`` ahead of a brain that
-  keeps up, and the run is the same whatever the OS scheduling as long as no ack is late.
+  ``RobotState`` (mission.distributed.messages) to ``mps/<run>/robot/<robot>/state``: sim time,
+  position, quaternion, velocities, its grid cell (a UGV: its last free cell), ``braking`` once
+  the world has stopped it.
+- **Commands.** An agent sends ``RouteCommand`` (waypoints, the tasks they visit; none: park) or
+  ``NextCellCommand`` (the next cell, or hold) on ``mps/<run>/robot/<robot>/cmd``. The robot's
+  onboard follower (sim.follower, 50 Hz) drives it; the keep-out reflex of MissionTask (a UGV
+  brakes while another stands in its lane) stays on board, as on a real robot.
+- **Synchronisation.** After publishing the states of a sync point (sim time t) the world waits
+  until every live agent has acknowledged t (``mps/<run>/sim/ack/<agent>``, sent after its
+  commands), at most ``ack_timeout_s`` wall seconds (the first point: ``startup_timeout_s``); a
+  late agent is counted (``late_acks``) and the world goes on. Commands are applied at the sync
+  point, each agent's latest, in the order of the agents' names: the physics never runs more
+  than ``sync_s`` ahead of a brain that keeps up.
 - **Liveliness.** An agent whose token vanishes (its process died, or it withdrew after a
   failure) is lost: its robot brakes where it stands (a UAV hovers), it is marked failed with the
-  detection delay (wall and sim seconds after its last ack) and its remaining tasks are for the
+  detection delay (wall and sim seconds after its last ack), and its remaining tasks are for the
   others to re-auction: the world never reassigns anything.
-- **Referee.** The world records what agents report (``event/<agent>``): a task done (a task
-  reported twice is counted in ``done_twice``), allocations and consensus figures. Tip-overs and
-  ``agents.fail_at_s`` are physics facts the world sees and tells the agent in its state. The
-  end: ``completed`` when every task is reported done; ``unassignable`` when tasks not done have
-  had no live holder for ``orphan_grace_s`` of sim time.
+- **Referee.** A task is done when a robot comes within its radius while its agent's route
+  visits it (MissionTask's rule); a robot reaching a task another already did, with the task
+  still on its route, counts in ``done_twice``. Tip-overs and ``agents.fail_at_s`` are physics
+  facts: the world brakes the robot and its state says ``braking``, upon which the agent
+  withdraws. The end: ``completed`` when every task is done; ``unassignable`` when tasks not
+  done have had no live holder for ``orphan_grace_s`` of sim time.
 """
 
 from __future__ import annotations
@@ -45,6 +47,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mission.distributed.messages import (
+    MessageError,
+    NextCellCommand,
+    RobotState,
+    RouteCommand,
+    decode,
+    encode,
+)
+from mission.grid import center_of
 from sim.distributed.wire import ControlPlane
 from sim.mission_task import MissionConfig, MissionTask
 
@@ -115,7 +126,7 @@ class WorldParticipant(MissionTask):
         self._last_ack_wall: dict[str, float] = {}
         self._last_ack_t: dict[str, float] = {}
         self._applied_seq: dict[str, int] = {}
-        self.k = 0
+        self._now = 0.0
         self._every = 1
         self._ticks = 0
         self.late_acks = 0
@@ -123,25 +134,31 @@ class WorldParticipant(MissionTask):
         self.sync_wait_s = 0.0
         self.done_twice: list[dict] = []
         self.detections: dict[str, dict] = {}
-        self.allocations: list[dict] = []
-        self.reports: dict[str, dict] = {}
         self.traffic: dict[str, dict] = {}  # agent -> its latest message counts (sent, received, lost)
         self.consensus: dict[str, dict] = {}  # agent -> its brain's consensus figures
         self.first_bundles: dict[str, list[str]] = {}
         self._orphan_since: float | None = None
         keys = plane.keys
         plane.on(keys.ack("*"), lambda a, m: self._post("ack", a, m))
-        plane.on(keys.cmd("*"), lambda a, m: self._post("cmd", a, m))
-        plane.on(keys.event("*"), lambda a, m: self._post("event", a, m))
+        plane.transport.subscribe(keys.cmd("*"), self._on_command)
         plane.on_alive(self._on_alive)
 
-    # -- Zenoh threads -------------------------------------------------------------------------------
+    # -- transport callbacks -------------------------------------------------------------------------
+    def _on_command(self, key: str, payload: bytes) -> None:
+        try:
+            msg = decode(payload)
+        except MessageError as exc:
+            self._emit(self._now, "log", {"level": "warning", "text": f"{key}: {exc}"})
+            return
+        if isinstance(msg, RouteCommand | NextCellCommand) and msg.robot == msg.sender:
+            self._post("cmd", msg.robot, msg)
+
     def _post(self, kind: str, agent: str, msg: dict) -> None:
         if agent not in self.agents:
             return
         with self._cv:
             if kind == "ack":
-                self._acks[agent] = max(self._acks.get(agent, -1), int(msg.get("k", -1)))
+                self._acks[agent] = max(self._acks.get(agent, -1.0), float(msg.get("t", -1.0)))
                 self._last_ack_wall[agent] = time.monotonic()
                 if isinstance(msg.get("traffic"), dict):
                     self.traffic[agent] = msg["traffic"]
@@ -235,6 +252,8 @@ class WorldParticipant(MissionTask):
             elif max(roll, pitch) > self.cfg.tip_limit_deg:
                 st.tipped = True
                 self._lose(world, n, f"tipped over (roll {roll:.0f}, pitch {pitch:.0f} deg)")
+            else:
+                self._referee(world, n, p)
         self._ugv_contacts(world)
         self._keep_out(world, poses)
         if len(self.ugvs) >= 2:
@@ -248,36 +267,36 @@ class WorldParticipant(MissionTask):
         self._check_end(t)
 
     # -- the exchange --------------------------------------------------------------------------------
-    def _state(self, world: World, name: str) -> dict[str, Any]:
-        st, p, f = self.agents[name], world.pose(name), self.followers[name]
-        v = world.twist(name).linear
-        msg: dict[str, Any] = {
-            "t": round(world.time_s, 6),
-            "k": self.k,
-            "xyz": [float(x) for x in p.position],
-            "yaw": float(p.yaw),
-            "roll": float(p.roll),
-            "pitch": float(p.pitch),
-            "vel": [float(x) for x in v],
-            "route_done": bool(f.route is None or f.done),
-            "failure": st.failure,
-        }
-        if st.kind == "ugv":
-            msg["cell"] = list(self._cell_here(world, name))
-        return msg
+    def _state(self, world: World, name: str) -> RobotState:
+        st, p = self.agents[name], world.pose(name)
+        tw = world.twist(name)
+        x, y = float(p.position[0]), float(p.position[1])
+        cell = self._cell_here(world, name) if st.kind == "ugv" else self.grid.cell_of(x, y)
+        return RobotState(
+            t=round(world.time_s, 6),
+            sender="world",
+            robot=name,
+            position=tuple(float(v) for v in p.position),
+            quaternion=tuple(float(v) for v in p.quat),
+            velocity=tuple(float(v) for v in tw.linear),
+            angular_velocity=tuple(float(v) for v in tw.angular),
+            cell=(int(cell[0]), int(cell[1])),
+            braking=st.failed,
+        )
 
     def _sync(self, world: World, *, first: bool = False) -> None:
         """Publish sync point k's states, wait for the live agents' acks, apply what came in."""
         self._handle_lost(world)
+        self._now = t_now = round(world.time_s, 6)
         live = [n for n in self.agents if n in self._alive and n not in self._lost]
         for n in live:
-            self.plane.put(self.plane.keys.state(n), self._state(world, n))
+            self.plane.transport.publish(self.plane.keys.state(n), encode(self._state(world, n)))
         limit = self.wcfg.startup_timeout_s if first else self.wcfg.ack_timeout_s
         t0 = time.monotonic()
         deadline = t0 + limit
 
         def waiting() -> list[str]:
-            return [n for n in live if self._acks.get(n, -1) < self.k and n in self._alive]
+            return [n for n in live if self._acks.get(n, -1.0) < t_now and n in self._alive]
 
         self._wait(lambda: not waiting(), deadline)
         with self._cv:
@@ -286,45 +305,42 @@ class WorldParticipant(MissionTask):
             self._inbox.clear()
         self.sync_wait_s += time.monotonic() - t0
         for n in live:
-            if self._acks.get(n, -1) >= self.k:
+            if self._acks.get(n, -1.0) >= t_now:
                 self._last_ack_t[n] = world.time_s
         self.sync_points += 1
-        self.k += 1
-        # commands first, by agent name: each agent's latest only
-        latest: dict[str, dict] = {}
-        for kind, agent, msg in inbox:
-            if kind == "cmd":
-                latest[agent] = msg
+        # each agent's latest command, applied in the order of the agents' names
+        latest: dict[str, Any] = {}
+        for _kind, agent, msg in inbox:
+            latest[agent] = msg
         for agent in sorted(latest):
             self._apply(world, agent, latest[agent])
-        for kind, agent, msg in inbox:
-            if kind == "event":
-                self._event(world, agent, msg)
         self._handle_lost(world)
 
-    def _apply(self, world: World, name: str, cmd: dict) -> None:
+    def _apply(self, world: World, name: str, cmd: RouteCommand | NextCellCommand) -> None:
+        """Hand the robot's follower the agent's route (RouteCommand) or next cell (NextCellCommand)."""
         st = self.agents[name]
         if st.failed:
             return
-        seq = int(cmd.get("seq", 0))
-        if seq <= self._applied_seq.get(name, -1):
-            return
-        self._applied_seq[name] = seq
-        st.bundle = [b for b in cmd.get("bundle", []) if b in self.tasks and b not in self.done_at]
-        self.first_bundles.setdefault(name, list(st.bundle))
-        route = cmd.get("route")
         f = self.followers[name]
-        if route is None or len(route) == 0:
+        if isinstance(cmd, RouteCommand):
+            st.bundle = [b for b in cmd.tasks if b in self.tasks and b not in self.done_at]
+            self.first_bundles.setdefault(name, list(st.bundle))
+            xy = [(float(x), float(y)) for x, y in cmd.waypoints]
+        elif cmd.hold:
+            xy = []
+        else:
+            xy = [center_of(cmd.cell[0], cmd.cell[1], self.grid.cell_size)]
+        if not xy:
             self._brake(world, name)
             st.paused_route = None
         else:
-            f.set_route([(float(x), float(y)) for x, y in route])
+            f.set_route(xy)
             if st.safety:  # the keep-out reflex holds it until the lane is clear, then this route
                 st.paused_route, f.route = f.route, None
-        xy = [(float(x), float(y)) for x, y in (route or [])]
-        here = tuple(float(v) for v in world.pose(name).position[:2])
-        st.route_xy = [here, *xy]
-        self._emit(world.time_s, "path", {"agent": name, "xy": st.route_xy})
+        if isinstance(cmd, RouteCommand):
+            here = tuple(float(v) for v in world.pose(name).position[:2])
+            st.route_xy = [here, *xy]
+            self._emit(world.time_s, "path", {"agent": name, "xy": st.route_xy})
 
     def _brake(self, world: World, name: str) -> None:
         f = self.followers[name]
@@ -333,42 +349,29 @@ class WorldParticipant(MissionTask):
         else:  # a UAV hovers where it is
             f.set_route([tuple(float(v) for v in world.pose(name).position[:2])])
 
-    def _event(self, world: World, agent: str, msg: dict) -> None:
-        kind = msg.get("kind")
-        t = world.time_s
-        if kind == "done":
-            task = str(msg.get("task"))
-            if task not in self.tasks:
-                return
+    def _referee(self, world: World, name: str, pose: Any) -> None:
+        """A task is done when a robot comes within its radius while its agent's route visits it.
+
+        The first robot there completes it; another robot reaching a task already done while its
+        own route still lists it is a task done twice (``done_twice``): the agents disagreed.
+        """
+        st, t = self.agents[name], world.time_s
+        x, y = float(pose.position[0]), float(pose.position[1])
+        for task in list(st.bundle):
+            tk = self.tasks[task]
+            if math.hypot(x - tk.position[0], y - tk.position[1]) > tk.radius:
+                continue
+            st.bundle.remove(task)
             if task in self.done_at:
-                self.done_twice.append(
-                    {"task": task, "agent": agent, "first": self.done_by[task], "time_s": t}
-                )
-                self._emit(t, "log", {"level": "error", "text": f"{agent} reports {task} done again"})
-                return
-            st = self.agents[agent]
-            self.done_at[task], self.done_by[task] = t, agent
+                if self.done_by[task] != name:
+                    self.done_twice.append(
+                        {"task": task, "agent": name, "first": self.done_by[task], "time_s": t}
+                    )
+                    self._emit(t, "log", {"level": "error", "text": f"{name} did {task} again"})
+                continue
+            self.done_at[task], self.done_by[task] = t, name
             st.completed.append(task)
-            if task in st.bundle:
-                st.bundle.remove(task)
-            for other in self.agents.values():
-                if task in other.bundle:
-                    other.bundle.remove(task)
-            self._emit(t, "task", {"task": task, "agent": agent, "state": "done"})
-        elif kind == "allocation":
-            rec = {
-                "time_s": round(t, 3),
-                "agent": agent,
-                **{k: v for k, v in msg.items() if k not in ("v", "kind")},
-            }
-            self.allocations.append(rec)
-            self._emit(t, "allocation", {"reason": msg.get("reason", "consensus"), **rec})
-        elif kind == "report":
-            self.reports[agent] = {k: v for k, v in msg.items() if k not in ("v", "kind")}
-        elif kind == "log":
-            self._emit(
-                t, "log", {"level": msg.get("level", "info"), "text": f"{agent}: {msg.get('text', '')}"}
-            )
+            self._emit(t, "task", {"task": task, "agent": name, "state": "done"})
 
     def _handle_lost(self, world: World) -> None:
         with self._cv:
@@ -445,6 +448,4 @@ class WorldParticipant(MissionTask):
             },
             "done_twice": list(self.done_twice),
             "detections": dict(self.detections),
-            "allocations": list(self.allocations),
-            "reports": dict(self.reports),
         }
