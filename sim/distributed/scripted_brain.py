@@ -5,8 +5,7 @@ not (tests/test_distributed_world.py): ``setup["bundles"][name]`` lists the agen
 every agent plans the whole mission itself, mission.plan.plan_mission with the scenario's seed,
 and takes its own bundle: a replicated plan, no messages between agents); UAVs fly
 straight legs, UGVs drive the A* cells of mission.live.ugv_route on the scenario's grid, which the
-agent builds itself from the scenario (mission.plan.load_terrain / build_grid, the scenario's
-seed), as every robot loaded with the mission file would.
+agent builds itself from the scenario (sim.distributed.mission_brain.scenario_grid).
 """
 
 from __future__ import annotations
@@ -14,7 +13,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
+from sim.distributed.mission_brain import scenario_grid
 
 
 class ScriptedBrain:
@@ -38,7 +37,7 @@ class ScriptedBrain:
 
             bundles = {n: list(ap.bundle) for n, ap in plan_mission(sc).agents.items()}
         self.bundle = list(bundles.get(name, []))
-        self.grid = _grid(sc) if self.agent.kind == "ugv" else None
+        self.grid = scenario_grid(sc) if self.agent.kind == "ugv" else None
         self.sent: list[str] | None = None
 
     def subscriptions(self) -> list[str]:
@@ -92,15 +91,6 @@ class ScriptedBrain:
             t=now, sender=self.name, robot=self.name, waypoints=tuple(route), tasks=tuple(self.bundle)
         )
         return [(keys.command(self.run, self.name), cmd)]
-
-
-def _grid(scenario: Any) -> Any:
-    """The scenario's grid, built as mission.plan.plan_mission builds it (same seed, same streams)."""
-    from mission.plan import build_grid, load_terrain
-
-    terrain = load_terrain(scenario, np.random.default_rng(scenario.seed))  # sim.run_common.scenario_terrain
-    _, r_grid, *_ = np.random.default_rng(scenario.seed).spawn(5)
-    return build_grid(scenario, terrain, r_grid)
 
 
 def make(name: str, setup: dict[str, Any]) -> ScriptedBrain:

@@ -20,6 +20,7 @@ import contextlib
 import pickle
 import secrets
 import shutil
+import signal
 import tempfile
 import time
 from collections.abc import Iterator
@@ -119,6 +120,7 @@ class DistributedSession:
             pids=self.pids,
             sensors=sensors,
             policies=policies,
+            kill=lambda name: self.group.kill(name, signal.SIGKILL),
         )
         self.node.wait_ready(ready_timeout_s, alive=self._children_alive)
         return self.node

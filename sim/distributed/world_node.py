@@ -30,10 +30,13 @@ What the world does (docs/distributed.md "World participant"):
   others to re-auction: the world never reassigns anything.
 - **Referee.** A task is done when a robot comes within its radius while its agent's route
   visits it (MissionTask's rule); a robot reaching a task another already did, with the task
-  still on its route, counts in ``done_twice``. Tip-overs and ``agents.fail_at_s`` are physics
-  facts: the world brakes the robot and its state says ``braking``, upon which the agent
-  withdraws. The end: ``completed`` when every task is done; ``unassignable`` when tasks not
-  done have had no live holder for ``orphan_grace_s`` of sim time.
+  still on its route, counts in ``done_twice``. A tip-over is a physics fact: the world brakes
+  the robot and its state says ``braking``, upon which the agent withdraws. ``agents.fail_at_s``
+  kills the agent's *process* (SIGKILL, through ``kill``) at that sim time: the failure the
+  others must detect by liveliness (without ``kill``: treated like a tip-over). Every sync point at
+  which two UGVs stand in one grid cell is recorded (``same_cell``). The end: ``completed``
+  when every task is done; ``unassignable`` when tasks not done have had no live holder for
+  ``orphan_grace_s`` of sim time.
 """
 
 from __future__ import annotations
@@ -109,8 +112,12 @@ class WorldParticipant(MissionTask):
         pids: dict[str, int] | None = None,
         sensors: dict[str, Any] | None = None,
         policies: dict[str, Any] | None = None,
+        kill: Any = None,
     ) -> None:
         super().__init__(plan, followers, config=mission, rng=rng, sensors=sensors, policies=policies)
+        self.kill = kill  # kill(agent): SIGKILL its process (agents.fail_at_s); None: brake only
+        self.killed: dict[str, float] = {}
+        self.same_cell: list[dict] = []
         self.plane = plane
         self.wcfg = config or WorldConfig()
         self.pids = dict(pids or {})
@@ -247,8 +254,12 @@ class WorldParticipant(MissionTask):
             if st.failed:
                 continue
             fail_at = self._fail_at.get(n)
-            if fail_at is not None and t + 1e-9 >= fail_at:
-                self._lose(world, n, f"injected failure at {fail_at:g} s (agents.fail_at_s)")
+            if fail_at is not None and t + 1e-9 >= fail_at and n not in self.killed:
+                if self.kill is not None:  # the agent's process dies; liveliness tells the world
+                    self.killed[n] = t
+                    self.kill(n)
+                else:
+                    self._lose(world, n, f"injected failure at {fail_at:g} s (agents.fail_at_s)")
             elif max(roll, pitch) > self.cfg.tip_limit_deg:
                 st.tipped = True
                 self._lose(world, n, f"tipped over (roll {roll:.0f}, pitch {pitch:.0f} deg)")
@@ -288,6 +299,7 @@ class WorldParticipant(MissionTask):
         """Publish sync point k's states, wait for the live agents' acks, apply what came in."""
         self._handle_lost(world)
         self._now = t_now = round(world.time_s, 6)
+        self._check_cells(world)
         live = [n for n in self.agents if n in self._alive and n not in self._lost]
         for n in live:
             self.plane.transport.publish(self.plane.keys.state(n), encode(self._state(world, n)))
@@ -316,6 +328,18 @@ class WorldParticipant(MissionTask):
             self._apply(world, agent, latest[agent])
         self._handle_lost(world)
 
+    def _check_cells(self, world: World) -> None:
+        """Record every sync point at which two UGVs stand in one grid cell (``same_cell``)."""
+        cells: dict[tuple[int, int], str] = {}
+        for n in self.ugvs:
+            p = world.pose(n).position
+            rc = self.grid.cell_of(float(p[0]), float(p[1]))
+            if rc in cells:
+                self.same_cell.append(
+                    {"time_s": round(world.time_s, 3), "agents": [cells[rc], n], "cell": list(rc)}
+                )
+            cells[rc] = n
+
     def _apply(self, world: World, name: str, cmd: RouteCommand | NextCellCommand) -> None:
         """Hand the robot's follower the agent's route (RouteCommand) or next cell (NextCellCommand)."""
         st = self.agents[name]
@@ -324,7 +348,8 @@ class WorldParticipant(MissionTask):
         f = self.followers[name]
         if isinstance(cmd, RouteCommand):
             st.bundle = [b for b in cmd.tasks if b in self.tasks and b not in self.done_at]
-            self.first_bundles.setdefault(name, list(st.bundle))
+            if st.bundle:
+                self.first_bundles.setdefault(name, list(st.bundle))
             xy = [(float(x), float(y)) for x, y in cmd.waypoints]
         elif cmd.hold:
             xy = []
@@ -426,7 +451,8 @@ class WorldParticipant(MissionTask):
 
         ``messages``: the agents' radio traffic summed (each agent's counts at its last ack);
         ``consensus``: the slowest agent's consensus time and each agent's figures (None when the
-        brains report none); ``allocation``: each agent's first commanded bundle (None before any).
+        brains report none); ``allocation``: each agent's first non-empty commanded route's tasks
+        (the tasks it locked first; None before any).
         """
         totals = {"sent": 0, "received": 0, "lost": 0}
         for counts in self.traffic.values():
@@ -447,5 +473,7 @@ class WorldParticipant(MissionTask):
                 "wait_wall_s": round(self.sync_wait_s, 3),
             },
             "done_twice": list(self.done_twice),
+            "same_cell": list(self.same_cell),
+            "killed": {n: round(t, 3) for n, t in self.killed.items()},
             "detections": dict(self.detections),
         }

@@ -1,0 +1,157 @@
+"""Benchmark the distributed run: 16 agents (8 UAV, 8 UGV) as 16 processes, 48 tasks, beside in-process.
+
+The same seeded mission (``team_scenario``: a flat 48 x 48 m tile with a few obstacle blocks, 48
+tasks of the three kinds, every agent's bundle limit 3, Dijkstra UGV bids) runs twice in this one
+command, as ``mps run --no-render --no-lidar`` would run it: first with ``[comm] transport =
+"inprocess"`` (the baseline: centralised IACA and the MissionTask loop), then with ``transport =
+"zenoh"`` (one OS process per agent, asynchronous IACA, the world in this process). It reports
+each run's wall time, sim time, tasks done, and the ratio of the two wall times; optionally a
+lossy network (``--loss``, ``--latency-ms``, ``--jitter-ms``) for the distributed run.
+
+Run: ``nice -n 10 .venv/bin/python -m scripts.bench_distributed [--out out/bench_distributed.json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+KINDS = ("uav", "ugv", "any")
+
+
+def team_scenario(
+    n_uav: int = 8,
+    n_ugv: int = 8,
+    n_tasks: int = 48,
+    *,
+    seed: int = 11,
+    size: int = 48,
+    transport: str = "zenoh",
+    comm: str = "",
+    time_limit_s: float = 400.0,
+) -> str:
+    """The benchmark mission as scenario TOML (SCENARIO.md): seeded starts and task positions.
+
+    UGVs start along the south edge, UAVs along the north edge; tasks lie on free cells away from
+    the edges; ``comm`` adds lines to ``[comm]`` (e.g. ``loss = 0.3``).
+    """
+    rng = np.random.default_rng(seed)
+    lines = [
+        f'name = "bench-{n_uav}uav-{n_ugv}ugv-{n_tasks}"',
+        f"seed = {seed}",
+        "[terrain]",
+        'source = "flat"',
+        f"size = [{size}, {size}]",
+        "[obstacles]",
+        f"rects = [[{size // 3}, {size // 4}, {size // 3 + 1}, {size // 2}], "
+        f"[{2 * size // 3}, {size // 2}, {2 * size // 3 + 1}, {3 * size // 4}]]",
+        "[comm]",
+        'topology = "random"',
+        f'transport = "{transport}"',
+        comm,
+        "[allocation]",
+        'ugv_estimator = "dijkstra"',
+        "max_reruns = 0",
+        "[run]",
+        f"time_limit_s = {time_limit_s}",
+        "stuck_timeout_s = 20.0",
+    ]
+    blocked_cols = {size // 3, size // 3 + 1, 2 * size // 3, 2 * size // 3 + 1}
+    for k in range(n_ugv):
+        x = 2.5 + k * (size - 5) / max(1, n_ugv - 1)
+        lines += [
+            "[[agents]]",
+            f'name = "ugv{k + 1}"',
+            'kind = "ugv"',
+            f"start = [{x:.1f}, 1.5]",
+            "speed = 1.5",
+        ]
+    for k in range(n_uav):
+        x = 2.5 + k * (size - 5) / max(1, n_uav - 1)
+        lines += [
+            "[[agents]]",
+            f'name = "uav{k + 1}"',
+            'kind = "uav"',
+            f"start = [{x:.1f}, {size - 1.5}]",
+            "speed = 3.0",
+            "altitude = 6.0",
+        ]
+    for j in range(n_tasks):
+        while True:
+            c, r = (int(v) for v in rng.integers(4, size - 4, 2))
+            if c not in blocked_cols:
+                break
+        lines += [
+            "[[tasks]]",
+            f'name = "t{j}"',
+            f'kind = "{KINDS[j % 3]}"',
+            f"position = [{c + 0.5}, {r + 0.5}]",
+            f"profit = {float(rng.uniform(60, 140)):.1f}",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def run_once(text: str, out: Path) -> dict:
+    """Run the scenario ``text`` like ``mps run --no-render --no-lidar --quiet``; key figures."""
+    from mission.scenario import parse_scenario
+    from sim.episode import RunOptions, run_mission
+
+    t0 = time.perf_counter()
+    s = run_mission(parse_scenario(text), out, RunOptions(render=False, quiet=True, sensing=False))
+    wall = time.perf_counter() - t0
+    keep = ("transport", "tasks_completed", "tasks_total", "stop_reason", "mission_time_s", "sim_time_s")
+    res = {k: s.get(k) for k in keep}
+    res["wall_s"] = round(wall, 2)
+    res["pids"] = len({a.get("pid") for a in s["agents"].values() if a.get("pid")})
+    res["messages"] = {k: v for k, v in s.get("messages", {}).items() if k != "agents"}
+    res["consensus_time_s"] = (s.get("consensus") or {}).get("time_s")
+    res["done_twice"] = len(s.get("distributed", {}).get("done_twice", []))
+    res["late_acks"] = s.get("distributed", {}).get("sync", {}).get("late_acks")
+    res["allocation"] = s.get("allocation")
+    res["min_ugv_separation_m"] = s.get("min_ugv_separation_m")
+    return res
+
+
+def main() -> None:
+    """Command line (module docstring)."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
+    p.add_argument("--uav", type=int, default=8)
+    p.add_argument("--ugv", type=int, default=8)
+    p.add_argument("--tasks", type=int, default=48)
+    p.add_argument("--loss", type=float, default=0.0)
+    p.add_argument("--latency-ms", type=float, default=0.0)
+    p.add_argument("--jitter-ms", type=float, default=0.0)
+    p.add_argument("--skip-inprocess", action="store_true", help="only the distributed run")
+    args = p.parse_args()
+    net = f"loss = {args.loss}\nlatency_ms = {args.latency_ms}\njitter_ms = {args.jitter_ms}"
+    team = {"n_uav": args.uav, "n_ugv": args.ugv, "n_tasks": args.tasks}
+    results: dict = {"team": team, "cpus": os.cpu_count(), "python": platform.python_version()}
+    with tempfile.TemporaryDirectory() as tmp:
+        if not args.skip_inprocess:
+            results["inprocess"] = run_once(team_scenario(**team, transport="inprocess"), Path(tmp) / "in")
+            print(
+                "inprocess", json.dumps({k: v for k, v in results["inprocess"].items() if k != "allocation"})
+            )
+        results["zenoh"] = run_once(team_scenario(**team, transport="zenoh", comm=net), Path(tmp) / "zenoh")
+        print("zenoh", json.dumps({k: v for k, v in results["zenoh"].items() if k != "allocation"}))
+    if "inprocess" in results:
+        a, b = results["inprocess"], results["zenoh"]
+        results["wall_ratio_zenoh_over_inprocess"] = round(b["wall_s"] / a["wall_s"], 3)
+        results["same_allocation"] = a["allocation"] == b["allocation"]
+        print("wall ratio zenoh / inprocess:", results["wall_ratio_zenoh_over_inprocess"])
+        print("same allocation:", results["same_allocation"])
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(results, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

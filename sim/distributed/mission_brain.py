@@ -1,0 +1,161 @@
+"""An agent's whole mission brain in a distributed run: asynchronous IACA plus its robot's routes.
+
+A mission.distributed.node.Brain (what sim.distributed.agent_node runs in each agent process)::
+
+    brain = make(name, setup)           # setup: the scenario, the run id (sim.distributed.session)
+
+- **Allocation**: a mission.distributed.iaca_agent.IacaAgent over the scenario's agents and
+  tasks with the bids of mission.plan.plan_mission (UAV: straight-line metres; UGV: the
+  scenario's ``allocation.ugv_estimator`` on the grid, seeded as the plan seeds it), so with a
+  perfect network the agents agree on the in-process allocation.
+- **Execution**: on each RobotState of its robot, a locked task within the task's radius (2-D
+  metres) is reported done (``IacaAgent.complete``); whenever the locked, not-done tasks change
+  the brain sends its robot a RouteCommand: a UAV flies straight to them, a UGV drives the A*
+  cells of mission.live.ugv_route from its cell (tasks A* cannot reach are dropped from the route).
+- The agent builds its grid itself from the scenario (mission.plan.load_terrain / build_grid with
+  the scenario's seed), as every robot loaded with the same mission file would.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mission.distributed import keys
+from mission.distributed.messages import Message, RobotState, RouteCommand
+
+
+def scenario_grid(scenario: Any) -> Any:
+    """The scenario's grid, built as mission.plan.plan_mission builds it for ``mps run``.
+
+    The terrain from ``default_rng(seed)`` (sim.run_common.scenario_terrain), the grid from the
+    plan's second stream of the same seed.
+    """
+    from mission.plan import build_grid, load_terrain
+
+    terrain = load_terrain(scenario, np.random.default_rng(scenario.seed))
+    _, r_grid, *_ = np.random.default_rng(scenario.seed).spawn(5)
+    return build_grid(scenario, terrain, r_grid)
+
+
+def plan_distance(scenario: Any, grid: Any) -> Any:
+    """The bid distance of mission.plan.plan_mission's first auction (same estimator, same seed)."""
+    from mission.bids import euclidean
+    from mission.plan import UgvEstimator
+
+    alloc = scenario.allocation
+    r_est = np.random.default_rng(scenario.seed).spawn(5)[3]
+    ugv = UgvEstimator(
+        grid, alloc.ugv_estimator, budget_s=alloc.estimator_budget_s, seed=int(r_est.integers(2**31 - 2))
+    )
+
+    def distance(agent: Any, from_xy: tuple[float, float], task: Any) -> float:
+        return euclidean(agent, from_xy, task) if agent.kind == "uav" else ugv(agent, from_xy, task)
+
+    return distance
+
+
+class MissionBrain:
+    """IACA consensus plus route commands for one robot (module docstring)."""
+
+    def __init__(self, name: str, setup: dict[str, Any]) -> None:
+        from mission.distributed.iaca_agent import IacaAgent
+
+        from mission.plan import LegPlanner, bid_agents, bid_tasks
+
+        sc = setup["scenario"]
+        self.name = name
+        self.run = setup["run"]
+        self.grid = scenario_grid(sc)
+        self.legs = LegPlanner(self.grid)
+        team = bid_agents(sc)
+        me = next(a for a in team if a.name == name)
+        self.kind = me.kind
+        self.tasks = {t.name: t for t in sc.tasks}
+        self.iaca = IacaAgent(
+            me,
+            team,
+            bid_tasks(sc),
+            plan_distance(sc, self.grid),
+            discount=sc.allocation.discount,
+            run=self.run,
+        )
+        self.period_s = self.iaca.period_s
+        self.state: RobotState | None = None
+        self.sent: tuple[str, ...] | None = None
+        self.routes = 0
+
+    # -- Brain ----------------------------------------------------------------------------------------
+    def subscriptions(self) -> list[str]:
+        """The team's IACA messages and its robot's state."""
+        return [*self.iaca.subscriptions(), keys.robot_state(self.run, self.name)]
+
+    def start(self, now: float) -> list:
+        """First claims."""
+        return self.iaca.start(now)
+
+    def on_message(self, msg: Message, now: float) -> list:
+        """Its robot's state: completions and routes; anything else goes to IACA."""
+        if isinstance(msg, RobotState):
+            self.state = msg
+            return self._execute(now)
+        return self.iaca.on_message(msg, now) + self._execute(now)
+
+    def on_peer(self, name: str, alive: bool, now: float) -> list:
+        """A peer's token came or went (IACA re-auctions a lost one's tasks)."""
+        return self.iaca.on_peer(name, alive, now) + self._execute(now)
+
+    def wake(self, now: float) -> list:
+        """IACA's heartbeat."""
+        return self.iaca.wake(now) + self._execute(now)
+
+    def consensus_report(self) -> dict[str, Any]:
+        """For summary.json: when this agent last saw agreement, and its claims."""
+        return {
+            "time_s": self.iaca.agreed_at,
+            "version": self.iaca.version,
+            "locked": self.iaca.locked,
+            "bundle": list(self.iaca.bundle_names()),
+            "routes": self.routes,
+        }
+
+    # -- execution ------------------------------------------------------------------------------------
+    def _execute(self, now: float) -> list:
+        st = self.state
+        if st is None or st.braking:
+            return []
+        out: list = []
+        x, y = st.position[0], st.position[1]
+        for task in self.iaca.route():
+            if math.hypot(task.position[0] - x, task.position[1] - y) <= self.tasks[task.name].radius:
+                out += self.iaca.complete(task.id, now)
+        todo = tuple(t.name for t in self.iaca.route())
+        if todo == self.sent:
+            return out
+        self.sent = todo
+        self.routes += 1
+        return [*out, (keys.command(self.run, self.name), self._command(now, todo))]
+
+    def _command(self, now: float, todo: tuple[str, ...]) -> RouteCommand:
+        assert self.state is not None
+        pts = [self.tasks[n].position for n in todo]
+        tasks = todo
+        if self.kind == "ugv" and todo:
+            from mission.grid import center_of
+            from mission.live import ugv_route
+
+            goals = [(n, self.grid.cell_of(*self.tasks[n].position)) for n in todo]
+            cells, reached, _dropped, _ = ugv_route(self.legs, tuple(self.state.cell), goals)
+            pts = [center_of(r, c, self.grid.cell_size) for r, c in cells[1:]]
+            tasks = tuple(reached)
+            if tasks and not pts:  # already in the task's cell
+                pts = [self.tasks[tasks[-1]].position]
+        waypoints = tuple((float(px), float(py)) for px, py in pts)
+        return RouteCommand(t=now, sender=self.name, robot=self.name, waypoints=waypoints, tasks=tasks)
+
+
+def make(name: str, setup: dict[str, Any]) -> MissionBrain:
+    """Factory named by ``setup["brain"] = "sim.distributed.mission_brain:make"``."""
+    return MissionBrain(name, setup)
