@@ -1,7 +1,7 @@
 """Benchmark the distributed run: 16 agents (8 UAV, 8 UGV) as 16 processes, 48 tasks, beside in-process.
 
 The same seeded mission (``team_scenario``: a flat 48 x 48 m tile with a few obstacle blocks, 48
-tasks of the three kinds, every agent's bundle limit 3, Dijkstra UGV bids) runs twice in this one
+tasks of the three kinds, every agent's bundle limit 4, Dijkstra UGV bids) runs twice in this one
 command, as ``mps run --no-render --no-lidar`` would run it: first with ``[comm] transport =
 "inprocess"`` (the baseline: centralised IACA and the MissionTask loop), then with ``transport =
 "zenoh"`` (one OS process per agent, asynchronous IACA, the world in this process). It reports
@@ -82,6 +82,7 @@ def team_scenario(
             f"start = [{x:.1f}, {size - 1.5}]",
             "speed = 3.0",
             "altitude = 6.0",
+            "bundle_limit = 4",
         ]
     for j in range(n_tasks):
         while True:

@@ -62,7 +62,6 @@ class MissionBrain:
 
     def __init__(self, name: str, setup: dict[str, Any]) -> None:
         from mission.distributed.iaca_agent import IacaAgent
-
         from mission.plan import LegPlanner, bid_agents, bid_tasks
 
         sc = setup["scenario"]
@@ -83,6 +82,7 @@ class MissionBrain:
             run=self.run,
         )
         self.period_s = self.iaca.period_s
+        self.agreements: list[float] = []  # sim s of every agreement this agent saw
         self.state: RobotState | None = None
         self.sent: tuple[str, ...] | None = None
         self.routes = 0
@@ -112,9 +112,10 @@ class MissionBrain:
         return self.iaca.wake(now) + self._execute(now)
 
     def consensus_report(self) -> dict[str, Any]:
-        """For summary.json: when this agent last saw agreement, and its claims."""
+        """For summary.json: when this agent first saw agreement (``time_s``), every agreement, its claims."""
         return {
-            "time_s": self.iaca.agreed_at,
+            "time_s": self.agreements[0] if self.agreements else None,
+            "agreements_s": list(self.agreements),
             "version": self.iaca.version,
             "locked": self.iaca.locked,
             "bundle": list(self.iaca.bundle_names()),
@@ -123,6 +124,9 @@ class MissionBrain:
 
     # -- execution ------------------------------------------------------------------------------------
     def _execute(self, now: float) -> list:
+        agreed = self.iaca.agreed_at
+        if agreed is not None and (not self.agreements or self.agreements[-1] != agreed):
+            self.agreements.append(agreed)
         st = self.state
         if st is None or st.braking:
             return []

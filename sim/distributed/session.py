@@ -38,8 +38,8 @@ if TYPE_CHECKING:
     from sim.distributed.world_node import WorldConfig, WorldParticipant
 
 STOP_GRACE_S = 1.0
-DEFAULT_BRAIN = "sim.distributed.scripted_brain:make"
-"""Factory of the agents' brains (sim.distributed.agent_node); the mission floor's brain once it exists."""
+DEFAULT_BRAIN = "sim.distributed.mission_brain:make"
+"""Factory of the agents' brains in mps run (sim.distributed.agent_node)."""
 """Wall seconds the agents get after 'stop' to close their sessions before the group ends them."""
 
 
