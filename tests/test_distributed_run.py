@@ -128,6 +128,7 @@ def test_lossy_late_network_still_assigns_each_task_once(tmp_path):
     assert s["stop_reason"] == "completed"
     _each_task_once(s)
     assert s["distributed"]["same_cell"] == []  # never two UGVs in one cell
+    assert s["distributed"]["cell_driven"] == ["ugv1", "ugv2"]  # CBCA over messages drove them
     m = s["messages"]
     assert m["lost"] > 0.15 * (m["received"] + m["lost"])  # the network did lose messages
     assert s["consensus"]["time_s"] is not None
@@ -159,6 +160,24 @@ def test_killed_agent_process_its_tasks_go_to_the_others(tmp_path):
     assert all(s["tasks"][t]["agent"] == "ugv2" for t in lost)  # re-auctioned and done by ugv2
     x, y, _ = ugv1["final_position"]
     assert (x - 2.5) ** 2 + (y - 2.5) ** 2 < 6.0**2  # braked where it was at 3 s, never went on
+
+
+def test_an_agent_that_cannot_start_fails_the_run_at_once(tmp_path):
+    import numpy as np
+
+    from mission.plan import plan_mission
+    from models.errors import RunError
+    from sim.distributed.session import DistributedSession
+
+    sc = _scenario()
+    plan = plan_mission(sc)
+    t0 = time.monotonic()
+    with DistributedSession(sc, brain="sim.distributed.no_such_brain:make") as ds:
+        with pytest.raises(RunError, match="ended with status 1 before the run began"):
+            ds.world(plan, {}, rng=np.random.default_rng(0), ready_timeout_s=120.0)
+        pids = list(ds.pids.values())
+    assert time.monotonic() - t0 < 60.0
+    assert all(_gone(p) for p in pids)
 
 
 def _mps_run(tmp_path: Path) -> subprocess.Popen:

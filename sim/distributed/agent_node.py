@@ -26,9 +26,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pickle
 import queue
 import sys
+import traceback
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -127,9 +129,13 @@ class AgentProcess:
             ),
             session.declare_subscriber(self.plane.keys.control(), lambda _s: self._inbox.put(None)),
         ]
-        self.brain = load_factory(setup["brain"])(name, setup)
-        self.node = Node(self.brain, self.transport, self.clock, run=run)
-        self.node.start()
+        try:
+            self.brain = load_factory(setup["brain"])(name, setup)
+            self.node = Node(self.brain, self.transport, self.clock, run=run)
+            self.node.start()
+        except BaseException:
+            self.raw.close()  # else Zenoh's threads keep a failed process alive
+            raise
 
     def run(self) -> int:
         """Serve sync points until the world stops the run or the robot fails; return the exit code."""
@@ -184,10 +190,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             return node.run()
         except KeyboardInterrupt:
             return 130
+        except Exception:
+            traceback.print_exc()
+            return 1
         finally:
             if node is not None:
                 node.close()
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)  # never wait at teardown for a library thread: the session is closed already

@@ -12,6 +12,12 @@ A mission.distributed.node.Brain (what sim.distributed.agent_node runs in each a
   metres) is reported done (``IacaAgent.complete``); whenever the locked, not-done tasks change
   the brain sends its robot a RouteCommand: a UAV flies straight to them, a UGV drives the A*
   cells of mission.live.ugv_route from its cell (tasks A* cannot reach are dropped from the route).
+- **Collision avoidance** (teams of two or more UGVs): a UGV's brain also holds a
+  mission.distributed.cbca_agent.CbcaAgent, ticking every mission tick (cell size / the slowest
+  UGV's speed, as in process). Its RouteCommand then carries the tasks and no waypoints, and the
+  CbcaAgent drives the robot cell by cell (NextCellCommand: move or hold). A new route enters the
+  CbcaAgent's plan at the start of its next tick (never inside a tick, whose decision was made on
+  the old plan); without tasks its plan is its cell, so a parked UGV is still avoided.
 - The agent builds its grid itself from the scenario (mission.plan.load_terrain / build_grid with
   the scenario's seed), as every robot loaded with the same mission file would.
 """
@@ -24,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from mission.distributed import keys
-from mission.distributed.messages import Message, RobotState, RouteCommand
+from mission.distributed.messages import CbcaShare, Message, RobotState, RouteCommand
 
 
 def scenario_grid(scenario: Any) -> Any:
@@ -82,6 +88,28 @@ class MissionBrain:
             run=self.run,
         )
         self.period_s = self.iaca.period_s
+        self._heartbeat_due = 0.0
+        self.cbca: Any = None
+        self._pending: tuple[list, list] | None = None  # (cells, milestone cells) for the next CBCA tick
+        ugvs = [a for a in sc.agents if a.kind == "ugv"]
+        if self.kind == "ugv" and len(ugvs) >= 2:
+            from mission.distributed.cbca_agent import CbcaAgent
+
+            names = [a.name for a in ugvs]
+            starts = [self.grid.cell_of(*a.start) for a in ugvs]
+            i = names.index(name)
+            self.cbca = CbcaAgent(
+                i,
+                names,
+                self.grid.blocked,
+                [starts[i]],
+                starts,
+                danger_radius=sc.avoidance.danger_radius,
+                window=sc.avoidance.window,
+                run=self.run,
+                tick_s=self.grid.cell_size / min(a.speed for a in ugvs),
+            )
+            self.period_s = self.cbca.period_s
         self.agreements: list[float] = []  # sim s of every agreement this agent saw
         self.state: RobotState | None = None
         self.sent: tuple[str, ...] | None = None
@@ -89,27 +117,50 @@ class MissionBrain:
 
     # -- Brain ----------------------------------------------------------------------------------------
     def subscriptions(self) -> list[str]:
-        """The team's IACA messages and its robot's state."""
-        return [*self.iaca.subscriptions(), keys.robot_state(self.run, self.name)]
+        """The team's IACA (and CBCA) messages and its robot's state."""
+        extra = [keys.cbca(self.run, "*")] if self.cbca is not None else []
+        return [*self.iaca.subscriptions(), *extra, keys.robot_state(self.run, self.name)]
 
     def start(self, now: float) -> list:
         """First claims."""
+        self._heartbeat_due = now + self.iaca.period_s
         return self.iaca.start(now)
 
     def on_message(self, msg: Message, now: float) -> list:
-        """Its robot's state: completions and routes; anything else goes to IACA."""
+        """Its robot's state: completions and routes (and CBCA's cell); IACA and CBCA messages."""
         if isinstance(msg, RobotState):
             self.state = msg
+            if self.cbca is not None:
+                self.cbca.on_message(msg, now)
             return self._execute(now)
+        if isinstance(msg, CbcaShare):
+            return self.cbca.on_message(msg, now) if self.cbca is not None else []
         return self.iaca.on_message(msg, now) + self._execute(now)
 
     def on_peer(self, name: str, alive: bool, now: float) -> list:
-        """A peer's token came or went (IACA re-auctions a lost one's tasks)."""
-        return self.iaca.on_peer(name, alive, now) + self._execute(now)
+        """A peer's token came or went (IACA re-auctions a lost one's tasks; CBCA parks it)."""
+        out = self.iaca.on_peer(name, alive, now)
+        if self.cbca is not None:
+            out += self.cbca.on_peer(name, alive, now)
+        return out + self._execute(now)
 
     def wake(self, now: float) -> list:
-        """IACA's heartbeat."""
-        return self.iaca.wake(now) + self._execute(now)
+        """IACA's heartbeat (every ``heartbeat_s``) and CBCA's sub-ticks."""
+        out: list = []
+        if now + 1e-9 >= self._heartbeat_due:
+            self._heartbeat_due = now + self.iaca.period_s
+            out += self.iaca.wake(now)
+        if self.cbca is not None:
+            from mission.distributed.cbca_agent import SUBTICKS
+
+            k = round(now / self.cbca.period_s) // SUBTICKS
+            if self._pending is not None and k > self.cbca.tick:  # a new route, at a tick's start
+                cells, todo = self._pending
+                self._pending = None
+                self.cbca.plan, self.cbca.todo = list(cells), list(todo)
+                self.cbca._pop_milestones()
+            out += self.cbca.wake(now)
+        return out + self._execute(now)
 
     def consensus_report(self) -> dict[str, Any]:
         """For summary.json: when this agent first saw agreement (``time_s``), every agreement, its claims."""
@@ -120,6 +171,7 @@ class MissionBrain:
             "locked": self.iaca.locked,
             "bundle": list(self.iaca.bundle_names()),
             "routes": self.routes,
+            "cbca_holds": self.cbca.holds if self.cbca is not None else None,
         }
 
     # -- execution ------------------------------------------------------------------------------------
@@ -146,6 +198,14 @@ class MissionBrain:
         assert self.state is not None
         pts = [self.tasks[n].position for n in todo]
         tasks = todo
+        if self.kind == "ugv" and self.cbca is not None:  # CBCA drives it cell by cell
+            here = tuple(self.cbca.cell)
+            goals = [(n, self.grid.cell_of(*self.tasks[n].position)) for n in todo]
+            from mission.live import ugv_route
+
+            cells, reached, _dropped, _ = ugv_route(self.legs, here, goals)
+            self._pending = (cells, [g for n, g in goals if n in reached])
+            return RouteCommand(t=now, sender=self.name, robot=self.name, waypoints=(), tasks=tuple(reached))
         if self.kind == "ugv" and todo:
             from mission.grid import center_of
             from mission.live import ugv_route

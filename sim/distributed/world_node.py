@@ -15,9 +15,13 @@ What the world does (docs/distributed.md "World participant"):
   position, quaternion, velocities, its grid cell (a UGV: its last free cell), ``braking`` once
   the world has stopped it.
 - **Commands.** An agent sends ``RouteCommand`` (waypoints, the tasks they visit; none: park) or
-  ``NextCellCommand`` (the next cell, or hold) on ``mps/<run>/robot/<robot>/cmd``. The robot's
+  ``NextCellCommand`` (the next cell, or hold) on ``mps/<run>/robot/<robot>/cmd``. A robot driven
+  by NextCellCommand (a CBCA brain) takes a RouteCommand with tasks and no waypoints as its new
+  tasks only. The robot's
   onboard follower (sim.follower, 50 Hz) drives it; the keep-out reflex of MissionTask (a UGV
-  brakes while another stands in its lane) stays on board, as on a real robot.
+  brakes while another stands in its lane) stays on board, as on a real robot. A UGV driven by
+  a learned policy or the GA takes the route as its approximate path: its onboard local planner
+  (MissionTask's, fed by the robot's LiDAR map in this process) picks each next cell.
 - **Synchronisation.** After publishing the states of a sync point (sim time t) the world waits
   until every live agent has acknowledged t (``mps/<run>/sim/ack/<agent>``, sent after its
   commands), at most ``ack_timeout_s`` wall seconds (the first point: ``startup_timeout_s``); a
@@ -117,6 +121,8 @@ class WorldParticipant(MissionTask):
         super().__init__(plan, followers, config=mission, rng=rng, sensors=sensors, policies=policies)
         self.kill = kill  # kill(agent): SIGKILL its process (agents.fail_at_s); None: brake only
         self.killed: dict[str, float] = {}
+        self._cell_driven: set[str] = set()  # robots whose agent sends NextCellCommand (CBCA)
+        self._cell_target: dict[str, tuple[float, float]] = {}
         self.same_cell: list[dict] = []
         self.plane = plane
         self.wcfg = config or WorldConfig()
@@ -265,6 +271,8 @@ class WorldParticipant(MissionTask):
                 self._lose(world, n, f"tipped over (roll {roll:.0f}, pitch {pitch:.0f} deg)")
             else:
                 self._referee(world, n, p)
+                if n in self.policies and st.bundle and not st.safety:  # its onboard local planner
+                    self._policy_move(world, n, p)
         self._ugv_contacts(world)
         self._keep_out(world, poses)
         if len(self.ugvs) >= 2:
@@ -351,10 +359,22 @@ class WorldParticipant(MissionTask):
             if st.bundle:
                 self.first_bundles.setdefault(name, list(st.bundle))
             xy = [(float(x), float(y)) for x, y in cmd.waypoints]
+            if not xy and st.bundle and name in self._cell_driven:
+                return  # tasks only: its CBCA brain drives it cell by cell (NextCellCommand)
         elif cmd.hold:
             xy = []
+            self._cell_driven.add(name)
+            self._cell_target.pop(name, None)
         else:
-            xy = [center_of(cmd.cell[0], cmd.cell[1], self.grid.cell_size)]
+            self._cell_driven.add(name)
+            target = center_of(cmd.cell[0], cmd.cell[1], self.grid.cell_size)
+            if self._cell_target.get(name) == target and f.route is not None:
+                return  # already on its way there
+            self._cell_target[name] = target
+            xy = [target]
+        if name in self.policies and isinstance(cmd, RouteCommand):
+            self._policy_route(world, name, xy)
+            return
         if not xy:
             self._brake(world, name)
             st.paused_route = None
@@ -366,6 +386,27 @@ class WorldParticipant(MissionTask):
             here = tuple(float(v) for v in world.pose(name).position[:2])
             st.route_xy = [here, *xy]
             self._emit(world.time_s, "path", {"agent": name, "xy": st.route_xy})
+
+    def _policy_route(self, world: World, name: str, xy: list[tuple[float, float]]) -> None:
+        """A policy UGV's route is its approximate path: the onboard policy picks each next cell.
+
+        (Fig. 3.19, as in MissionTask: subgoals on the path, moves from the policy and the
+        robot's own LiDAR map; sim.mission_task.MissionTask._policy_move.)
+        """
+        st = self.agents[name]
+        cells = [self._cell_here(world, name)]
+        for x, y in xy:
+            rc = self.grid.cell_of(x, y)
+            if rc != cells[-1]:
+                cells.append(rc)
+        st.route_cells = cells
+        st.route_xy = [center_of(r, c, self.grid.cell_size) for r, c in cells]
+        self.policy_target[name] = None
+        st.repair = False
+        if not st.bundle:
+            self._brake(world, name)
+            st.paused_route = None
+        self._emit(world.time_s, "path", {"agent": name, "xy": st.route_xy})
 
     def _brake(self, world: World, name: str) -> None:
         f = self.followers[name]
@@ -474,6 +515,7 @@ class WorldParticipant(MissionTask):
             },
             "done_twice": list(self.done_twice),
             "same_cell": list(self.same_cell),
+            "cell_driven": sorted(self._cell_driven),
             "killed": {n: round(t, 3) for n, t in self.killed.items()},
             "detections": dict(self.detections),
         }
