@@ -12,12 +12,15 @@ A mission.distributed.node.Brain (what sim.distributed.agent_node runs in each a
   metres) is reported done (``IacaAgent.complete``); whenever the locked, not-done tasks change
   the brain sends its robot a RouteCommand: a UAV flies straight to them, a UGV drives the A*
   cells of mission.live.ugv_route from its cell (tasks A* cannot reach are dropped from the route).
-- **Collision avoidance** (teams of two or more UGVs): a UGV's brain also holds a
+- **Collision avoidance** (two or more A*-driven UGVs): such a UGV's brain also holds a
   mission.distributed.cbca_agent.CbcaAgent, ticking every mission tick (cell size / the slowest
   UGV's speed, as in process). Its RouteCommand then carries the tasks and no waypoints, and the
   CbcaAgent drives the robot cell by cell (NextCellCommand: move or hold). A new route enters the
   CbcaAgent's plan at the start of its next tick (never inside a tick, whose decision was made on
-  the old plan); without tasks its plan is its cell, so a parked UGV is still avoided.
+  the old plan); without tasks its plan is its cell, so a parked UGV is still avoided. UGVs
+  driven by a learned policy or the GA are outside this CBCA: their route is the approximate
+  path of their onboard local planner (sim.distributed.world_node), and the onboard keep-out
+  reflex is all that keeps them apart.
 - The agent builds its grid itself from the scenario (mission.plan.load_terrain / build_grid with
   the scenario's seed), as every robot loaded with the same mission file would.
 """
@@ -91,8 +94,8 @@ class MissionBrain:
         self._heartbeat_due = 0.0
         self.cbca: Any = None
         self._pending: tuple[list, list] | None = None  # (cells, milestone cells) for the next CBCA tick
-        ugvs = [a for a in sc.agents if a.kind == "ugv"]
-        if self.kind == "ugv" and len(ugvs) >= 2:
+        ugvs = [a for a in sc.agents if a.kind == "ugv" and a.controller == "astar"]  # policy UGVs: outside
+        if name in {a.name for a in ugvs} and len(ugvs) >= 2:
             from mission.distributed.cbca_agent import CbcaAgent
 
             names = [a.name for a in ugvs]
