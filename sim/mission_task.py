@@ -458,16 +458,12 @@ class MissionTask:
         """Every control tick: stats, completion, failures; at mission ticks CBCA and the assessment."""
         t = world.time_s
         poses = {n: world.pose(n) for n in self.agents}
+        self._track(poses)
         for n, st in self.agents.items():
-            p = poses[n]
-            step = p.position - st.last_xyz
-            st.distance_m += float(np.linalg.norm(step))
-            st.executed_m += float(math.hypot(step[0], step[1]))
-            st.last_xyz = p.position.copy()
-            roll, pitch = abs(math.degrees(p.roll)), abs(math.degrees(p.pitch))
-            st.max_roll_deg, st.max_pitch_deg = max(st.max_roll_deg, roll), max(st.max_pitch_deg, pitch)
             if st.failed:
                 continue
+            p = poses[n]
+            roll, pitch = abs(math.degrees(p.roll)), abs(math.degrees(p.pitch))
             fail_at = self._fail_at.get(n)
             if fail_at is not None and t + 1e-9 >= fail_at:
                 self._fail(world, n, f"injected failure at {fail_at:g} s (agents.fail_at_s)")
@@ -484,6 +480,26 @@ class MissionTask:
                 self._check_stuck(world, n, p)
                 if n in self.policies and st.bundle and not st.safety and not st.held:
                     self._policy_move(world, n, p)
+        self._reflexes(world, poses)
+        if t + 1e-9 >= self._next_tick_s:
+            self._next_tick_s += self.tick_s
+            with self._section("planning"):
+                self._mission_tick(world)
+        self._check_end(t)
+
+    def _track(self, poses: dict[str, Any]) -> None:
+        """Every control tick: each agent's metres driven (3-D; 2-D since its bid), max roll and pitch."""
+        for n, st in self.agents.items():
+            p = poses[n]
+            step = p.position - st.last_xyz
+            st.distance_m += float(np.linalg.norm(step))
+            st.executed_m += float(math.hypot(step[0], step[1]))
+            st.last_xyz = p.position.copy()
+            roll, pitch = abs(math.degrees(p.roll)), abs(math.degrees(p.pitch))
+            st.max_roll_deg, st.max_pitch_deg = max(st.max_roll_deg, roll), max(st.max_pitch_deg, pitch)
+
+    def _reflexes(self, world: World, poses: dict[str, Any]) -> None:
+        """Every control tick: UGV contacts, the keep-out reflex, the closest UGV-UGV distance."""
         self._ugv_contacts(world)
         self._keep_out(world, poses)
         if len(self.ugvs) >= 2:
@@ -491,11 +507,6 @@ class MissionTask:
             d = np.sqrt(((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1))
             np.fill_diagonal(d, np.inf)
             self.min_ugv_separation_m = min(self.min_ugv_separation_m, float(d.min()))
-        if t + 1e-9 >= self._next_tick_s:
-            self._next_tick_s += self.tick_s
-            with self._section("planning"):
-                self._mission_tick(world)
-        self._check_end(t)
 
     # -- rules --------------------------------------------------------------------------------------
     def _complete(self, world: World, name: str, task: str) -> None:

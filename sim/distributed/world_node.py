@@ -241,24 +241,16 @@ class WorldParticipant(MissionTask):
             self.followers[n].route = None
         self._sync(world, first=True)
 
-    def before_step(self, world: World) -> None:
-        """Every control tick: each follower writes its commands."""
-        for f in self.followers.values():
-            f.update()
-
     def after_step(self, world: World) -> None:
         """Every control tick: statistics, physics failures, keep-out; at sync points the exchange."""
         t = world.time_s
         poses = {n: world.pose(n) for n in self.agents}
+        self._track(poses)
         for n, st in self.agents.items():
-            p = poses[n]
-            step = p.position - st.last_xyz
-            st.distance_m += float(np.linalg.norm(step))
-            st.last_xyz = p.position.copy()
-            roll, pitch = abs(math.degrees(p.roll)), abs(math.degrees(p.pitch))
-            st.max_roll_deg, st.max_pitch_deg = max(st.max_roll_deg, roll), max(st.max_pitch_deg, pitch)
             if st.failed:
                 continue
+            p = poses[n]
+            roll, pitch = abs(math.degrees(p.roll)), abs(math.degrees(p.pitch))
             fail_at = self._fail_at.get(n)
             if fail_at is not None and t + 1e-9 >= fail_at and n not in self.killed:
                 if self.kill is not None:  # the agent's process dies; liveliness tells the world
@@ -273,13 +265,7 @@ class WorldParticipant(MissionTask):
                 self._referee(world, n, p)
                 if n in self.policies and st.bundle and not st.safety:  # its onboard local planner
                     self._policy_move(world, n, p)
-        self._ugv_contacts(world)
-        self._keep_out(world, poses)
-        if len(self.ugvs) >= 2:
-            xy = np.array([poses[n].position[:2] for n in self.ugvs])
-            d = np.sqrt(((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1))
-            np.fill_diagonal(d, np.inf)
-            self.min_ugv_separation_m = min(self.min_ugv_separation_m, float(d.min()))
+        self._reflexes(world, poses)
         self._ticks += 1
         if self._ticks % self._every == 0:
             self._sync(world)
