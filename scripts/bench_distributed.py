@@ -4,7 +4,9 @@ The same seeded mission (``team_scenario``: a flat 48 x 48 m tile with a few obs
 tasks of the three kinds, every agent's bundle limit 4, Dijkstra UGV bids) runs twice in this one
 command, as ``mps run --no-render --no-lidar`` would run it: first with ``[comm] transport =
 "inprocess"`` (the baseline: centralised IACA and the MissionTask loop), then with ``transport =
-"zenoh"`` (one OS process per agent, asynchronous IACA, the world in this process). It reports
+"zenoh"`` (one OS process per agent, asynchronous IACA, the world in this process; the UGVs kept
+apart by their onboard keep-out reflex), and with ``--cbca`` once more with CBCA over messages
+driving the UGVs cell by cell (``--cbca-limit-s`` of sim time). It reports
 each run's wall time, sim time, tasks done, and the ratio of the two wall times; optionally a
 lossy network (``--loss``, ``--latency-ms``, ``--jitter-ms``) for the distributed run.
 
@@ -114,6 +116,8 @@ def run_once(text: str, out: Path) -> dict:
     res["messages"] = {k: v for k, v in s.get("messages", {}).items() if k != "agents"}
     res["consensus_time_s"] = (s.get("consensus") or {}).get("time_s")
     res["done_twice"] = len(s.get("distributed", {}).get("done_twice", []))
+    res["same_cell"] = len(s.get("distributed", {}).get("same_cell", []))
+    res["cell_driven"] = len(s.get("distributed", {}).get("cell_driven", []))
     res["late_acks"] = s.get("distributed", {}).get("sync", {}).get("late_acks")
     res["allocation"] = s.get("allocation")
     res["min_ugv_separation_m"] = s.get("min_ugv_separation_m")
@@ -131,6 +135,10 @@ def main() -> None:
     p.add_argument("--latency-ms", type=float, default=0.0)
     p.add_argument("--jitter-ms", type=float, default=0.0)
     p.add_argument("--skip-inprocess", action="store_true", help="only the distributed run")
+    p.add_argument(
+        "--cbca", action="store_true", help="also run the distributed mission with CBCA over messages"
+    )
+    p.add_argument("--cbca-limit-s", type=float, default=900.0, help="sim-time limit of that run")
     args = p.parse_args()
     net = f"loss = {args.loss}\nlatency_ms = {args.latency_ms}\njitter_ms = {args.jitter_ms}"
     team = {"n_uav": args.uav, "n_ugv": args.ugv, "n_tasks": args.tasks}
@@ -141,8 +149,17 @@ def main() -> None:
             print(
                 "inprocess", json.dumps({k: v for k, v in results["inprocess"].items() if k != "allocation"})
             )
-        results["zenoh"] = run_once(team_scenario(**team, transport="zenoh", comm=net), Path(tmp) / "zenoh")
-        print("zenoh", json.dumps({k: v for k, v in results["zenoh"].items() if k != "allocation"}))
+        from sim.distributed import session
+
+        for key, cbca in (("zenoh", False), ("zenoh_cbca", True)):
+            if key == "zenoh_cbca" and not args.cbca:
+                continue
+            session.BRAIN_SETUP["cbca"] = cbca
+            text = team_scenario(
+                **team, transport="zenoh", comm=net, time_limit_s=args.cbca_limit_s if cbca else 400.0
+            )
+            results[key] = run_once(text, Path(tmp) / key)
+            print(key, json.dumps({k: v for k, v in results[key].items() if k != "allocation"}), flush=True)
     if "inprocess" in results:
         a, b = results["inprocess"], results["zenoh"]
         results["wall_ratio_zenoh_over_inprocess"] = round(b["wall_s"] / a["wall_s"], 3)

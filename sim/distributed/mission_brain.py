@@ -12,7 +12,8 @@ A mission.distributed.node.Brain (what sim.distributed.agent_node runs in each a
   metres) is reported done (``IacaAgent.complete``); whenever the locked, not-done tasks change
   the brain sends its robot a RouteCommand: a UAV flies straight to them, a UGV drives the A*
   cells of mission.live.ugv_route from its cell (tasks A* cannot reach are dropped from the route).
-- **Collision avoidance** (two or more A*-driven UGVs): such a UGV's brain also holds a
+- **Collision avoidance** (two or more A*-driven UGVs; ``setup["cbca"] = False`` turns it off,
+  leaving the onboard keep-out reflex): such a UGV's brain also holds a
   mission.distributed.cbca_agent.CbcaAgent, ticking every mission tick (cell size / the slowest
   UGV's speed, as in process). Its RouteCommand then carries the tasks and no waypoints, and the
   CbcaAgent drives the robot cell by cell (NextCellCommand: move or hold). A new route enters the
@@ -95,7 +96,7 @@ class MissionBrain:
         self.cbca: Any = None
         self._pending: tuple[list, list] | None = None  # (cells, milestone cells) for the next CBCA tick
         ugvs = [a for a in sc.agents if a.kind == "ugv" and a.controller == "astar"]  # policy UGVs: outside
-        if name in {a.name for a in ugvs} and len(ugvs) >= 2:
+        if setup.get("cbca", True) and name in {a.name for a in ugvs} and len(ugvs) >= 2:
             from mission.distributed.cbca_agent import CbcaAgent
 
             names = [a.name for a in ugvs]

@@ -40,6 +40,8 @@ if TYPE_CHECKING:
 STOP_GRACE_S = 1.0
 DEFAULT_BRAIN = "sim.distributed.mission_brain:make"
 """Factory of the agents' brains in mps run (sim.distributed.agent_node)."""
+BRAIN_SETUP: dict[str, Any] = {}
+"""Extra setup for the brains of ``mps run`` (benchmarks: ``{"cbca": False}``, see mission_brain)."""
 """Wall seconds the agents get after 'stop' to close their sessions before the group ends them."""
 
 
@@ -193,5 +195,5 @@ def agent_processes(scenario: Scenario, out_dir: Path) -> Iterator[DistributedSe
     if transport_of(scenario) != "zenoh":
         yield None
         return
-    with DistributedSession(scenario, brain=DEFAULT_BRAIN) as ds:
+    with DistributedSession(scenario, brain=DEFAULT_BRAIN, extra=dict(BRAIN_SETUP)) as ds:
         yield ds
