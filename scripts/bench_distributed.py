@@ -10,7 +10,11 @@ driving the UGVs cell by cell (``--cbca-limit-s`` of sim time). It reports
 each run's wall time, sim time, tasks done, and the ratio of the two wall times; optionally a
 lossy network (``--loss``, ``--latency-ms``, ``--jitter-ms``) for the distributed run.
 
-Run: ``nice -n 10 .venv/bin/python -m scripts.bench_distributed [--out out/bench_distributed.json]``.
+``--default`` instead runs the built-in default mission in process and distributed (its agents'
+pids, tasks, allocation, consensus time, messages).
+
+Run: ``nice -n 10 .venv/bin/python -m scripts.bench_distributed [--cbca] [--out out/bench_distributed.json]``
+or ``... --default [--lidar]``.
 """
 
 from __future__ import annotations
@@ -124,6 +128,32 @@ def run_once(text: str, out: Path) -> dict:
     return res
 
 
+def default_mission(out: Path, sensing: bool) -> dict:
+    """The built-in default mission in process and with ``transport = "zenoh"``; key figures of both."""
+    from dataclasses import replace
+
+    from sim.episode import RunOptions, builtin_scenario, run_mission
+
+    base = builtin_scenario()
+    zen = replace(base, comm=replace(base.comm, network=replace(base.comm.network, transport="zenoh")))
+    opts = RunOptions(render=False, quiet=True, sensing=sensing)
+    res = {}
+    for key, sc in (("inprocess", base), ("zenoh", zen)):
+        t0 = time.perf_counter()
+        s = run_mission(sc, out / key, opts)
+        res[key] = {
+            "tasks": f"{s['tasks_completed']}/{s['tasks_total']}",
+            "mission_time_s": s["mission_time_s"],
+            "wall_s": round(time.perf_counter() - t0, 2),
+            "allocation": s["allocation"],
+            "pids": {n: a.get("pid") for n, a in s["agents"].items()},
+            "messages": {k: v for k, v in s.get("messages", {}).items() if k != "agents"},
+            "consensus_time_s": (s.get("consensus") or {}).get("time_s"),
+        }
+    res["same_allocation"] = res["inprocess"]["allocation"] == res["zenoh"]["allocation"]
+    return res
+
+
 def main() -> None:
     """Command line (module docstring)."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -139,7 +169,17 @@ def main() -> None:
         "--cbca", action="store_true", help="also run the distributed mission with CBCA over messages"
     )
     p.add_argument("--cbca-limit-s", type=float, default=900.0, help="sim-time limit of that run")
+    p.add_argument("--default", action="store_true", help="only the built-in default mission, both ways")
+    p.add_argument("--lidar", action="store_true", help="with --default: sensing on (policy UGVs need it)")
     args = p.parse_args()
+    if args.default:
+        with tempfile.TemporaryDirectory() as tmp:
+            res = default_mission(Path(tmp), args.lidar)
+        print(json.dumps(res, indent=1))
+        if args.out is not None:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps(res, indent=2) + "\n")
+        return
     net = f"loss = {args.loss}\nlatency_ms = {args.latency_ms}\njitter_ms = {args.jitter_ms}"
     team = {"n_uav": args.uav, "n_ugv": args.ugv, "n_tasks": args.tasks}
     results: dict = {"team": team, "cpus": os.cpu_count(), "python": platform.python_version()}
