@@ -150,7 +150,8 @@ def test_killed_agent_process_its_tasks_go_to_the_others(tmp_path):
     d = s["distributed"]
     assert d["killed"] == {"ugv1": 3.0}
     det = d["detections"]["ugv1"]
-    assert det["detect_delay_sim_s"] <= 0.2 + 1e-9 and det["detect_delay_wall_s"] < 2.0
+    assert det["since"] == "kill"
+    assert det["detect_delay_sim_s"] <= 0.1 + 1e-9 and det["detect_delay_wall_s"] < 1.0  # the next sync point
     ugv1 = s["agents"]["ugv1"]
     assert ugv1["failed"] and "liveliness" in ugv1["failure"]
     lost = [t for t in s["allocation"]["ugv1"] if t not in ugv1["completed"]]

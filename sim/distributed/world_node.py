@@ -30,8 +30,8 @@ What the world does (docs/distributed.md "World participant"):
   than ``sync_s`` ahead of a brain that keeps up.
 - **Liveliness.** An agent whose token vanishes (its process died, or it withdrew after a
   failure) is lost: its robot brakes where it stands (a UAV hovers), it is marked failed with the
-  detection delay (wall and sim seconds after its last ack), and its remaining tasks are for the
-  others to re-auction: the world never reassigns anything.
+  detection delay (wall and sim seconds after the world killed it, else after its last ack),
+  and its remaining tasks are for the others to re-auction: the world never reassigns anything.
 - **Referee.** A task is done when a robot comes within its radius while its agent's route
   visits it (MissionTask's rule); a robot reaching a task another already did, with the task
   still on its route, counts in ``done_twice``. A tip-over is a physics fact: the world brakes
@@ -121,6 +121,7 @@ class WorldParticipant(MissionTask):
         super().__init__(plan, followers, config=mission, rng=rng, sensors=sensors, policies=policies)
         self.kill = kill  # kill(agent): SIGKILL its process (agents.fail_at_s); None: brake only
         self.killed: dict[str, float] = {}
+        self._kill_wall: dict[str, float] = {}
         self._cell_driven: set[str] = set()  # robots whose agent sends NextCellCommand (CBCA)
         self._cell_target: dict[str, tuple[float, float]] = {}
         self.same_cell: list[dict] = []
@@ -255,6 +256,7 @@ class WorldParticipant(MissionTask):
             if fail_at is not None and t + 1e-9 >= fail_at and n not in self.killed:
                 if self.kill is not None:  # the agent's process dies; liveliness tells the world
                     self.killed[n] = t
+                    self._kill_wall[n] = time.monotonic()
                     self.kill(n)
                 else:
                     self._lose(world, n, f"injected failure at {fail_at:g} s (agents.fail_at_s)")
@@ -429,12 +431,15 @@ class WorldParticipant(MissionTask):
         with self._cv:
             lost = [(n, w) for n, w in self._lost.items() if not self.agents[n].failed]
         for n, wall in lost:
-            last_wall = self._last_ack_wall.get(n, wall)
+            # from the kill when the world killed it (agents.fail_at_s), else from its last ack
+            t_from = self.killed.get(n, self._last_ack_t.get(n, 0.0))
+            wall_from = self._kill_wall.get(n, self._last_ack_wall.get(n, wall))
             self.detections[n] = {
                 "detected_at_s": round(world.time_s, 3),
+                "since": "kill" if n in self.killed else "last ack",
                 "last_ack_s": round(self._last_ack_t.get(n, 0.0), 3),
-                "detect_delay_sim_s": round(world.time_s - self._last_ack_t.get(n, 0.0), 3),
-                "detect_delay_wall_s": round(max(0.0, wall - last_wall), 3),
+                "detect_delay_sim_s": round(world.time_s - t_from, 3),
+                "detect_delay_wall_s": round(max(0.0, wall - wall_from), 4),
             }
             self._fail_robot(world, n, "agent process lost (liveliness token gone)")
 
