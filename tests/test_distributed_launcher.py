@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from sim.distributed.launcher import ProcessGroup
+from sim.distributed.launcher import ProcessGroup, process_gone
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="POSIX signals, /proc")
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,24 +28,15 @@ STUBBORN = (
 )
 
 
-def _gone(pid: int) -> bool:
-    """True when ``pid`` no longer runs (absent, or a zombie awaiting its reaper)."""
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError):
-        return True
-    return state in ("Z", "X")
-
-
 def _wait_gone(pids: list[int], timeout_s: float) -> list[int]:
     """Wait until every pid has gone; return those still running after ``timeout_s``."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        left = [p for p in pids if not _gone(p)]
+        left = [p for p in pids if not process_gone(p)]
         if not left:
             return []
         time.sleep(0.02)
-    return [p for p in pids if not _gone(p)]
+    return [p for p in pids if not process_gone(p)]
 
 
 def _parent(ending: str) -> subprocess.Popen:
@@ -77,7 +68,7 @@ def _pids(proc: subprocess.Popen) -> list[int]:
     line = proc.stdout.readline()
     pids = [int(p) for p in line.split()]
     assert len(pids) == 3, (line, proc.stderr.read() if proc.stderr else "")
-    assert not any(_gone(p) for p in pids)
+    assert not any(process_gone(p) for p in pids)
     return pids
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from mission.scenario import parse_scenario
+from sim.distributed.launcher import process_gone
 from sim.episode import RunOptions, run_mission
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="POSIX signals, /proc")
@@ -88,14 +89,6 @@ def _scenario(comm: str = "", fail: str = "", transport: str = "zenoh", ugv_spee
     return parse_scenario(text.replace("speed = 1.5", f"speed = {ugv_speed}"))
 
 
-def _gone(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError):
-        return True
-    return state in ("Z", "X")
-
-
 def _each_task_once(s: dict) -> None:
     """Every task done, by exactly one agent, never done again by another."""
     assert s["tasks_completed"] == s["tasks_total"]
@@ -112,7 +105,7 @@ def test_one_process_per_agent_and_the_in_process_allocation(tmp_path):
     assert s["transport"] == "zenoh" and "transport" not in ref
     pids = {n: a["pid"] for n, a in s["agents"].items()}
     assert len(set(pids.values())) == 3 and os.getpid() not in pids.values()
-    assert all(_gone(p) for p in pids.values())  # every agent process has ended
+    assert all(process_gone(p) for p in pids.values())  # every agent process has ended
     assert s["success"] and s["stop_reason"] == "completed"
     _each_task_once(s)
     assert s["allocation"] == ref["allocation"] == s["plan_allocation"]
@@ -178,7 +171,7 @@ def test_an_agent_that_cannot_start_fails_the_run_at_once(tmp_path):
             ds.world(plan, {}, rng=np.random.default_rng(0), ready_timeout_s=120.0)
         pids = list(ds.pids.values())
     assert time.monotonic() - t0 < 60.0
-    assert all(_gone(p) for p in pids)
+    assert all(process_gone(p) for p in pids)
 
 
 def _mps_run(tmp_path: Path) -> subprocess.Popen:
@@ -210,6 +203,6 @@ def test_mps_run_leaves_no_agent_process_behind(tmp_path, sig):
     rc = proc.wait(timeout=60)
     assert rc == (130 if sig == signal.SIGTERM else -signal.SIGKILL)
     deadline = time.monotonic() + 10.0
-    while time.monotonic() < deadline and not all(_gone(k) for k in kids):
+    while time.monotonic() < deadline and not all(process_gone(k) for k in kids):
         time.sleep(0.05)
-    assert all(_gone(k) for k in kids)
+    assert all(process_gone(k) for k in kids)

@@ -205,3 +205,12 @@ def guard_parent() -> None:
         os._exit(1)
 
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def process_gone(pid: int) -> bool:
+    """True when process ``pid`` no longer runs: absent, or a zombie awaiting its reaper (Linux /proc)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return True
+    return state in ("Z", "X")
