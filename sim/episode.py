@@ -297,11 +297,20 @@ def _execute(
         altitude = a.altitude if a.kind == "uav" else None
         followers[a.name] = make_follower(world, a.name, speed=a.speed, altitude=altitude)
     sensors = _make_sensors(world, scenario, opts)
-    parts = {"rng": live_rng, "sensors": sensors, "policies": policies}
     if dist is not None:  # the world participant of a distributed run
-        task = dist.world(plan, followers, mission=opts.mission, **parts)
+        task = dist.world(
+            plan, followers, mission=opts.mission, rng=live_rng, sensors=sensors, policies=policies
+        )
     else:
-        task = MissionTask(plan, followers, config=opts.mission, timer=timer, **parts)
+        task = MissionTask(
+            plan,
+            followers,
+            config=opts.mission,
+            rng=live_rng,
+            timer=timer,
+            sensors=sensors,
+            policies=policies,
+        )
     lidar_rng = live_rng.spawn(1)[0]
     lidar_every = world.rates.lidar_every
     scans_per_cloud = max(1, round(world.rates.lidar_hz / opts.cloud_hz))

@@ -42,6 +42,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from models.errors import RunError
 
@@ -102,8 +103,8 @@ class ProcessGroup:
         env = {**os.environ, **self.env, PARENT_ENV: str(os.getpid())}
         root = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
-        out: int | object = subprocess.DEVNULL
-        err: int | object | None = None
+        out: Any = subprocess.DEVNULL
+        err: Any = None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             fh = open(self.log_dir / f"{name}.log", "wb")  # closed in close()

@@ -203,7 +203,7 @@ class MissionBrain:
         pts = [self.tasks[n].position for n in todo]
         tasks = todo
         if self.kind == "ugv" and self.cbca is not None:  # CBCA drives it cell by cell
-            here = tuple(self.cbca.cell)
+            here = _cell(self.cbca.cell)
             goals = [(n, self.grid.cell_of(*self.tasks[n].position)) for n in todo]
             from mission.live import ugv_route
 
@@ -215,13 +215,18 @@ class MissionBrain:
             from mission.live import ugv_route
 
             goals = [(n, self.grid.cell_of(*self.tasks[n].position)) for n in todo]
-            cells, reached, _dropped, _ = ugv_route(self.legs, tuple(self.state.cell), goals)
+            cells, reached, _dropped, _ = ugv_route(self.legs, _cell(self.state.cell), goals)
             pts = [center_of(r, c, self.grid.cell_size) for r, c in cells[1:]]
             tasks = tuple(reached)
             if tasks and not pts:  # already in the task's cell
                 pts = [self.tasks[tasks[-1]].position]
         waypoints = tuple((float(px), float(py)) for px, py in pts)
         return RouteCommand(t=now, sender=self.name, robot=self.name, waypoints=waypoints, tasks=tasks)
+
+
+def _cell(rc: Any) -> tuple[int, int]:
+    """A (row, col) cell as a tuple of two ints."""
+    return int(rc[0]), int(rc[1])
 
 
 def make(name: str, setup: dict[str, Any]) -> MissionBrain:

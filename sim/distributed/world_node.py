@@ -133,7 +133,7 @@ class WorldParticipant(MissionTask):
         self.unassigned = []
         self._inbox: deque[tuple[str, str, dict]] = deque()
         self._cv = threading.Condition()
-        self._acks: dict[str, int] = {}
+        self._acks: dict[str, float] = {}  # agent -> sim time of its latest ack
         self._alive: set[str] = set()
         self._ever_alive: set[str] = set()
         self._lost: dict[str, float] = {}  # agent -> wall time its token vanished
@@ -167,7 +167,7 @@ class WorldParticipant(MissionTask):
         if isinstance(msg, RouteCommand | NextCellCommand) and msg.robot == msg.sender:
             self._post("cmd", msg.robot, msg)
 
-    def _post(self, kind: str, agent: str, msg: dict) -> None:
+    def _post(self, kind: str, agent: str, msg: Any) -> None:
         if agent not in self.agents:
             return
         with self._cv:
@@ -283,10 +283,10 @@ class WorldParticipant(MissionTask):
             t=round(world.time_s, 6),
             sender="world",
             robot=name,
-            position=tuple(float(v) for v in p.position),
-            quaternion=tuple(float(v) for v in p.quat),
-            velocity=tuple(float(v) for v in tw.linear),
-            angular_velocity=tuple(float(v) for v in tw.angular),
+            position=_vec3(p.position),
+            quaternion=(float(p.quat[0]), float(p.quat[1]), float(p.quat[2]), float(p.quat[3])),
+            velocity=_vec3(tw.linear),
+            angular_velocity=_vec3(tw.angular),
             cell=(int(cell[0]), int(cell[1])),
             braking=st.failed,
         )
@@ -371,8 +371,8 @@ class WorldParticipant(MissionTask):
             if st.safety:  # the keep-out reflex holds it until the lane is clear, then this route
                 st.paused_route, f.route = f.route, None
         if isinstance(cmd, RouteCommand):
-            here = tuple(float(v) for v in world.pose(name).position[:2])
-            st.route_xy = [here, *xy]
+            pos = world.pose(name).position
+            st.route_xy = [(float(pos[0]), float(pos[1])), *xy]
             self._emit(world.time_s, "path", {"agent": name, "xy": st.route_xy})
 
     def _policy_route(self, world: World, name: str, xy: list[tuple[float, float]]) -> None:
@@ -492,7 +492,7 @@ class WorldParticipant(MissionTask):
                 totals[k] += int(counts.get(k, 0))
         consensus = None
         if self.consensus:
-            times = [c.get("time_s") for c in self.consensus.values() if c.get("time_s") is not None]
+            times = [float(c["time_s"]) for c in self.consensus.values() if c.get("time_s") is not None]
             consensus = {"time_s": max(times) if times else None, "agents": dict(self.consensus)}
         return {
             "messages": {**totals, "agents": dict(self.traffic)},
@@ -510,3 +510,8 @@ class WorldParticipant(MissionTask):
             "killed": {n: round(t, 3) for n, t in self.killed.items()},
             "detections": dict(self.detections),
         }
+
+
+def _vec3(v: Any) -> tuple[float, float, float]:
+    """Three floats of a vector (metres, m/s or rad/s)."""
+    return float(v[0]), float(v[1]), float(v[2])
