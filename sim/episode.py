@@ -185,7 +185,11 @@ def _run_mission(scenario: Scenario, out_dir: Path, opts: RunOptions) -> dict[st
     terrain = check_run_inputs(scenario, opts)
     out_dir = check_out_dir(out_dir)
     with RunFolder(out_dir, opts.command, RUN_OUTPUTS):  # makes and claims the folder
-        return _execute(scenario, out_dir, opts, terrain, policies, timer, wall0)
+        # [comm] transport = "zenoh": one process per agent, ended on every exit path (sim.distributed)
+        from sim.distributed.session import agent_processes
+
+        with agent_processes(scenario, out_dir) as dist:
+            return _execute(scenario, out_dir, opts, terrain, policies, timer, wall0, dist)
 
 
 TRAIL_RGBA = (1.0, 1.0, 1.0, 0.85)
@@ -200,8 +204,13 @@ def _execute(
     policies: dict[str, Any],
     timer: SectionTimer,
     wall0: float,
+    dist: Any = None,
 ) -> dict[str, Any]:
-    """Plan, build the world and run the loop (module docstring); write the outputs."""
+    """Plan, build the world and run the loop (module docstring); write the outputs.
+
+    ``dist``: the agent processes of a distributed run (sim.distributed.session); the world
+    participant then stands in for the MissionTask.
+    """
     from mission.plan import plan_mission
     from mission.plan_json import plan_to_json
     from sim.progress import MissionProgress, planned_end_s, remaining_end_s
@@ -214,9 +223,20 @@ def _execute(
     routes = {a.name: list(plan.agents[a.name].path[1:]) for a in scenario.agents}
     world, followers = build_world(scenario, terrain, routes, render=opts.render, blocked=plan.grid.blocked)
     sensors = _make_sensors(world, scenario, opts)
-    task = MissionTask(
-        plan, followers, config=opts.mission, rng=live_rng, timer=timer, sensors=sensors, policies=policies
-    )
+    if dist is not None:  # the world participant of a distributed run
+        task = dist.world(
+            plan, followers, mission=opts.mission, rng=live_rng, sensors=sensors, policies=policies
+        )
+    else:
+        task = MissionTask(
+            plan,
+            followers,
+            config=opts.mission,
+            rng=live_rng,
+            timer=timer,
+            sensors=sensors,
+            policies=policies,
+        )
     lidar_rng = live_rng.spawn(1)[0]
     shell = RunShell(scenario, out_dir, world, opts, wall0, timer=timer)
     speeds = {a.name: a.speed for a in scenario.agents}
@@ -292,6 +312,8 @@ def _execute(
         summary = mission_summary(scenario, plan, task, world, shell.outcome(wall), opts, timer)
         summary["timing_s"]["total"] = round(wall, 3)
         video = shell.video
+        if dist is not None:
+            dist.add_to_summary(summary)
         if video is not None:  # the render process (in parallel): wall s drawing, CPU s by part
             summary["render_worker_busy_s"] = round(video.worker_busy_s, 3)
             summary["render_worker_cpu_s"] = video.worker_cpu_s
