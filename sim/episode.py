@@ -49,6 +49,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from mission.names import scenario_controllers, sensing_controllers
 from mission.scenario import Scenario, load_scenario
 from models.errors import InputError, MpsError
 from models.outputs import RUN_OUTPUTS, RunFolder, atomic_path, check_out_dir
@@ -63,11 +64,6 @@ from sim.runner import RateCallback, Runner
 if TYPE_CHECKING:
     from sim.world import World
 
-SUPPORTED_CONTROLLERS = ("astar", "a2c", "dqn", "q", "ga")
-"""UGV controllers ``mps run`` drives: A* routes; a learned policy (policies.load_policy) that picks
-the next cell from the UGV's sensed tau; or the GA local planner (sim.mission_task.GaDriver) stepping
-0.5..1 m at a time over the sensed sector taus. The last two need sensing on (docs/run.md)."""
-POLICY_CONTROLLERS = ("a2c", "dqn", "q", "ga")
 SECTIONS = ("physics", "control", "lidar", "perception", "planning", "recording", "render")
 
 
@@ -138,18 +134,24 @@ class SectionTimer:
 
 
 def _check_controllers(scenario: Scenario, sensing: bool) -> None:
+    """Refuse a UGV controller ``mps run`` does not drive, or one that reads sensed tau without sensing.
+
+    The registry (mission.names) says which: A* routes; a learned policy (policies.load_policy) that
+    picks the next cell from the UGV's sensed tau; or the GA local planner (sim.mission_task.GaDriver)
+    stepping 0.5..1 m at a time over the sensed sector taus. The last two need sensing on (docs/run.md).
+    """
+    supported, sensed = scenario_controllers(), sensing_controllers()
     for a in scenario.agents:
         if a.kind != "ugv":
             continue
         at_path, at_field = str(scenario.path or "<scenario>"), f"agents[{a.id}].controller"
-        if a.controller not in SUPPORTED_CONTROLLERS:
+        if a.controller not in supported:
             raise InputError(
-                f"UGV {a.name!r} has controller {a.controller!r}; `mps run` drives "
-                f"{list(SUPPORTED_CONTROLLERS)}",
+                f"UGV {a.name!r} has controller {a.controller!r}; `mps run` drives {list(supported)}",
                 path=at_path,
                 field=at_field,
             )
-        if a.controller in POLICY_CONTROLLERS and not sensing:
+        if a.controller in sensed and not sensing:
             raise InputError(
                 f"UGV {a.name!r} is driven by {a.controller!r}, which reads the LiDAR's "
                 "sensed tau; expected sensing on (drop --no-lidar)",
@@ -165,7 +167,7 @@ def _load_policies(scenario: Scenario) -> dict[str, Any]:
     out = {
         a.name: GaDriver() if a.controller == "ga" else load_policy(a.controller)
         for a in scenario.agents
-        if a.kind == "ugv" and a.controller in POLICY_CONTROLLERS
+        if a.kind == "ugv" and a.controller in sensing_controllers()
     }
     return out
 
