@@ -130,8 +130,7 @@ def _search(blocked, cost, weighted, width, start, goal, hmul):
                         fv += hmul * (dr + k2 * dc)
                     else:
                         fv += hmul * (dc + k2 * dr)
-                heap = push(heap, size, fv, ng, nb)
-                size += 1
+                heap, size = push(heap, size, fv, ng, nb)
     return g, parent
 
 

@@ -74,13 +74,16 @@ def sift_down(heap, size):
 
 @numba.njit(cache=True, inline="always")
 def push(heap, size, f, g, i):
-    """Push (f, g, i) onto a heap of ``size`` entries, doubling its storage when full; return the heap."""
+    """Push (f, g, i) onto a heap of ``size`` entries, doubling its storage when full.
+
+    Returns the heap (a new array when it grew) and its new size.
+    """
     if size == heap.shape[0]:
         bigger = np.empty((2 * heap.shape[0], 3))
         bigger[:size] = heap[:size]
         heap = bigger
     sift_up(heap, size, f, g, i)
-    return heap
+    return heap, size + 1
 
 
 @numba.njit(cache=True)

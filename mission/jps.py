@@ -189,8 +189,7 @@ def jps(blocked, width, start, goal):
                 hr = abs(jr - gr)
                 hc = abs(jc - gc)
                 fv = ng + (max(hr, hc) + k2 * min(hr, hc))
-                heap = push(heap, size, fv, ng, jp)
-                size += 1
+                heap, size = push(heap, size, fv, ng, jp)
     return g, parent
 
 

@@ -98,17 +98,43 @@ def _named(agents, tasks, orders: dict[int, tuple[int, ...]]) -> dict[str, tuple
     return {a.name: tuple(tasks[j].name for j in orders.get(p, ())) for p, a in enumerate(agents)}
 
 
-def optimum_exhaustive(
+def optimum(
     agents: Sequence[BidAgent],
     tasks: Sequence[BidTask],
     distance: DistanceFn,
     *,
     discount: float,
     per_second: bool | None = None,
+    method: str = "milp",
+) -> Optimum:
+    """The exact optimum of an allocation instance by ``method``: ``milp`` or ``exhaustive``.
+
+    ``exhaustive`` enumerates every task -> agent-or-nobody map and every bundle order; ``milp`` solves
+    the set-packing MILP over (agent, task set) columns with HiGHS. Both score bundles with the best
+    order (:class:`_SetValues`), so they agree wherever both finish.
+    """
+    solvers = {"exhaustive": _exhaustive, "milp": _milp}
+    if method not in solvers:
+        raise InputError(
+            f"unknown optimum method {method!r}; expected one of {sorted(solvers)}", field="method"
+        )
+    agents, tasks, per_second = _prepare(agents, tasks, discount, per_second)
+    return solvers[method](agents, tasks, _SetValues(agents, tasks, distance, discount, per_second))
+
+
+def optimum_exhaustive(
+    agents, tasks, distance, *, discount: float, per_second: bool | None = None
 ) -> Optimum:
     """Exact optimum by enumerating every task -> agent-or-nobody map and every bundle order."""
-    agents, tasks, per_second = _prepare(agents, tasks, discount, per_second)
-    values = _SetValues(agents, tasks, distance, discount, per_second)
+    return optimum(agents, tasks, distance, discount=discount, per_second=per_second, method="exhaustive")
+
+
+def optimum_milp(agents, tasks, distance, *, discount: float, per_second: bool | None = None) -> Optimum:
+    """Exact optimum as a set-packing MILP over (agent, task set) columns, solved by HiGHS."""
+    return optimum(agents, tasks, distance, discount=discount, per_second=per_second, method="milp")
+
+
+def _exhaustive(agents: Sequence[BidAgent], tasks: Sequence[BidTask], values: _SetValues) -> Optimum:
     choices = [[-1] + [p for p, a in enumerate(agents) if can_take(a, t)] for t in tasks]
     best_score, best_orders = 0.0, {}
     for assign in itertools.product(*choices):
@@ -128,17 +154,7 @@ def optimum_exhaustive(
     return Optimum(_named(agents, tasks, best_orders), float(best_score), "exhaustive")
 
 
-def optimum_milp(
-    agents: Sequence[BidAgent],
-    tasks: Sequence[BidTask],
-    distance: DistanceFn,
-    *,
-    discount: float,
-    per_second: bool | None = None,
-) -> Optimum:
-    """Exact optimum as a set-packing MILP over (agent, task set) columns, solved by HiGHS."""
-    agents, tasks, per_second = _prepare(agents, tasks, discount, per_second)
-    values = _SetValues(agents, tasks, distance, discount, per_second)
+def _milp(agents: Sequence[BidAgent], tasks: Sequence[BidTask], values: _SetValues) -> Optimum:
     columns: list[tuple[int, tuple[int, ...], float, tuple[int, ...]]] = []
     for p, a in enumerate(agents):
         takeable = [j for j, t in enumerate(tasks) if can_take(a, t)]

@@ -81,3 +81,16 @@ def test_empty_and_oversized_instances():
     many = [BidTask(j, f"t{j}", "any", (float(j), 0.0)) for j in range(9)]
     with pytest.raises(InputError, match="too large"):
         optimum_exhaustive([a], many, euclidean, discount=0.9)
+
+
+def test_optimum_by_method_matches_the_named_solvers_and_refuses_an_unknown_method():
+    from mission.optimum import optimum
+
+    agents, tasks, _, _ = small_instance(3)
+    milp_res = optimum_milp(agents, tasks, euclidean, discount=0.95)
+    assert optimum(agents, tasks, euclidean, discount=0.95) == milp_res
+    assert optimum(agents, tasks, euclidean, discount=0.95, method="exhaustive").score == pytest.approx(
+        milp_res.score
+    )
+    with pytest.raises(InputError, match="unknown optimum method 'lp'"):
+        optimum(agents, tasks, euclidean, discount=0.95, method="lp")
