@@ -106,6 +106,57 @@ def draw_episodes(
     return out
 
 
+#: Seeds tried per wanted episode when a crop filter is on (fewer qualifying crops: InputError).
+FILTER_DRAWS_PER_EPISODE = 50
+
+
+def crop_slope_p90(layout: Layout, cell_size: float = 1.0) -> float:
+    """90th percentile (degrees) of the crop's per-cell slope feature: nine cells in ten are below it."""
+    return float(np.percentile(slope_map_deg(layout.height, cell_size), 90))
+
+
+def select_episodes(
+    source: str,
+    *,
+    size: int,
+    seed: int,
+    episodes: int,
+    obstacle_fraction: float = 0.0,
+    path_planner: str = "rrtstar",
+    max_slope_p90: float | None = None,
+) -> list[Episode]:
+    """The run's ``episodes`` episodes of ``source``: the first draws of :func:`episode_seeds`.
+
+    With ``max_slope_p90`` (degrees) only crops whose :func:`crop_slope_p90` is below it are kept
+    (gentle ground: nine cells in ten under that slope), taken in draw order from the same seed
+    sequence, so an episode kept has the index, seed and layout it has without the filter. InputError
+    when fewer than ``episodes`` of ``episodes * FILTER_DRAWS_PER_EPISODE`` draws qualify.
+    """
+    if max_slope_p90 is None:
+        seeds = episode_seeds(seed, episodes)
+        return draw_episodes(
+            source, size=size, seeds=seeds, obstacle_fraction=obstacle_fraction, path_planner=path_planner
+        )
+    if not (isinstance(max_slope_p90, int | float) and 0.0 < max_slope_p90 <= 90.0):
+        raise InputError(f"expected degrees in (0, 90], got {max_slope_p90!r}", field="max_slope_p90")
+    env = TerrainNavEnv(
+        nav_config(source, size, obstacle_fraction=obstacle_fraction, path_planner=path_planner)
+    )
+    tries = episode_seeds(seed, episodes * FILTER_DRAWS_PER_EPISODE)
+    out: list[Episode] = []
+    for i, s in enumerate(tries):
+        env.reset(seed=s)
+        if crop_slope_p90(env.active_layout) < max_slope_p90:
+            out.append(Episode(source, i, int(s), env.active_layout))
+            if len(out) == episodes:
+                return out
+    raise InputError(
+        f"{source}: only {len(out)} of {len(tries)} {size} x {size} crops have nine cells in ten under "
+        f"{max_slope_p90:g} deg; expected {episodes}",
+        field="max_slope_p90",
+    )
+
+
 def _mean_tau(tau: np.ndarray, cells: list[tuple[int, int]]) -> float | None:
     if len(cells) < 2:
         return None

@@ -57,7 +57,7 @@ HELD_OUT_EVERY = 3  # procedural patch i is held out when i % 3 == 0
 PLACEHOLDER_BREAKS = (5.0, 12.0, 18.0, 25.0, 0.03, 0.08, 0.15, 0.25)
 
 #: Bump this when trial code or limits change meaning: cached rows of another version are redriven.
-TRIAL_VERSION = 2
+TRIAL_VERSION = 3  # 3: one motor per side, the route tracker and turn handling (issue 10)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -66,6 +66,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FILE",
         help="JSON of the UGV's measured limits for the grid twin (default: mission.robot_limits)",
     )
+    p.add_argument(
+        "--max-slope-p90",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help="gentle ground: keep only crops with nine cells in ten under DEG of slope (drawn in order "
+        "from the same seeds; default: every crop)",
+    )
+    p.add_argument(
+        "--raw-routes",
+        action="store_true",
+        help="drive the A* and GA routes as planned (cell by cell) instead of made drivable "
+        "(mission.route_shaping: no loops, no staircases)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (checked before any drive)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -102,6 +116,8 @@ def run(args: argparse.Namespace) -> int:
         speed_mps=args.speed,
         weights=_weights(args.weights),
         robot=robot,
+        raw_routes=args.raw_routes,
+        max_slope_p90=args.max_slope_p90,
     )
     load_controllers(args.controller, cfg)  # a missing weights file fails before any drive
     total = len(args.dem) * args.episodes * len(args.controller)

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import NamedTuple
 
 import numpy as np
@@ -220,6 +221,15 @@ class UgvFollower(Follower):
         self.turns = TurnMonitor(config)
         self.turn_blocked = False  # a turn it cannot make here (see blocked_reason); it holds instead
         self.blocked_reason = ""
+        # a held pivot that barely turns is turned on with the whole yaw authority and no hold (below)
+        self._full_pivot = False
+        self._hold_turns = TurnMonitor(
+            replace(
+                config,
+                turn_stall_s=config.pivot_hold_stall_s,
+                turn_progress_rad=config.pivot_hold_progress_rad,
+            )
+        )
 
     def _on_route(self) -> None:
         self.steer.reset()
@@ -227,6 +237,8 @@ class UgvFollower(Follower):
         self.turn_blocked = False
         self.blocked_reason = ""
         self._hold = None
+        self._full_pivot = False
+        self._hold_turns.reset()
 
     def _brake(self) -> None:
         angles = self.world.joint_positions(self.name).tolist()
@@ -258,6 +270,11 @@ class UgvFollower(Follower):
         v_max = self.speed_mps * slope_factor(roll, pitch, cfg)
         tilt = max(abs(roll), abs(pitch))
         limit = pivot_limit(tilt, self.steer.params, cfg)
+        if self._turning and not self._full_pivot and (self.turns.blocked or self._hold_turns.blocked):
+            # a held pivot that barely turns: on a steep slope holding the spot (driving back against the
+            # slide) takes the traction the turn needs. Turn on as a plain pivot, sliding as it turns.
+            self._full_pivot = True
+            self.turns.reset()
         pivot_ok = limit.feasible and not self.turns.blocked
         cmd = pursuit(route, proj.s, x, y, yaw, self._v, v_max, cfg, tilt, pivot_ok, self._turning)
         self.turn_blocked = cmd.turn_blocked
@@ -280,6 +297,8 @@ class UgvFollower(Follower):
             px, py = self._pivot_xy
             back = (px - x) * math.cos(yaw) + (py - y) * math.sin(yaw)
             v_target = max(-_PIVOT_HOLD_MPS, min(_PIVOT_HOLD_MPS, _PIVOT_HOLD_GAIN * back))
+            if self._full_pivot:
+                v_target = 0.0
         else:
             v_target = max(cmd.speed, min(0.15, v_max))  # creep: never stall short of the goal
         dv = v_target - self._v
@@ -300,7 +319,14 @@ class UgvFollower(Follower):
             self.stalled_s += self.dt
         else:
             self.stalled_s = 0.0
-        wheels = self.steer.wheel_speeds_list(v, w_ref, qvel[5], self.dt, forward)
+        if not turning:
+            self._full_pivot = False
+            self._hold_turns.reset()
+        elif not self._full_pivot:
+            self._hold_turns.update(cmd.heading_error, yaw, self.dt)
+        # the retried pivot turns with the whole yaw authority (no traction priority)
+        meas = None if self._full_pivot else forward
+        wheels = self.steer.wheel_speeds_list(v, w_ref, qvel[5], self.dt, meas)
         self.world.set_controls(self.name, wheels)
 
 

@@ -66,6 +66,7 @@ from mission.features import slope_map_deg
 from mission.ga import closest_point_on_polyline
 from mission.grid import center_of
 from mission.robot_limits import RobotLimits
+from mission.route_shaping import drivable_route, route_cells
 from models.errors import InputError, PhysicsError
 from models.outputs import prepare_out_dir, write_json, write_text
 from models.scene import RobotPlacement
@@ -79,13 +80,13 @@ from policies.validation_grid import (
     Episode,
     aggregate,
     check_controller,
-    draw_episodes,
-    episode_seeds,
+    crop_slope_p90,
     failure_kind,
     ga_grid_run,
     markdown_table,
     nav_config,
     policy_grid_run,
+    select_episodes,
     twin_verdict,
 )
 from sim.follower import make_follower
@@ -119,6 +120,10 @@ class ValidationConfig:
             controllers, ``speed_mps`` there is ignored in favour of ``speed_mps`` here).
         weights: controller name -> weights file for the learned ones (default: the shipped weights).
         robot: the physics UGV's measured limits the grid twin predicts with (mission.robot_limits).
+        raw_routes: hand the route controllers' grid routes to the follower as they are, instead of
+            made drivable (mission.route_shaping.drivable_route: no loops, no staircases).
+        max_slope_p90: keep only crops with nine cells in ten under this slope (degrees; gentle ground,
+            policies.validation_grid.select_episodes); None keeps every draw.
     """
 
     size: int = 30
@@ -137,6 +142,8 @@ class ValidationConfig:
     limits: TrialLimits = field(default_factory=lambda: TrialLimits(stuck_s=10.0, max_time_s=300.0))
     weights: tuple[tuple[str, str], ...] = ()
     robot: RobotLimits = field(default_factory=RobotLimits)
+    raw_routes: bool = False
+    max_slope_p90: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.size, bool) or not isinstance(self.size, int) or self.size < 5:
@@ -155,6 +162,9 @@ class ValidationConfig:
             )
         if not isinstance(self.pad_cells, int) or self.pad_cells < 2:
             raise InputError(f"expected an integer >= 2 cells, got {self.pad_cells!r}", field="pad_cells")
+        p90 = self.max_slope_p90
+        if p90 is not None and not (isinstance(p90, int | float) and 0.0 < p90 <= 90.0):
+            raise InputError(f"expected degrees in (0, 90], got {p90!r}", field="max_slope_p90")
         for name, _ in self.weights:
             if name not in ("a2c", "dqn", "q"):
                 raise InputError(f"weights are for a2c, dqn or q, not {name!r}", field="weights")
@@ -567,6 +577,25 @@ def drive_route(
     )
 
 
+def route_to_drive(
+    episode: Episode, grid: dict, controller: str, cfg: ValidationConfig
+) -> list[tuple[float, float]]:
+    """The route (grid-frame metres, start first) a route controller's grid run hands the follower.
+
+    The grid run's points (A*: its cell centres; GA: its walk, finished on the goal centre), made
+    drivable (mission.route_shaping: loops and staircases out, no weaker cell crossed) unless
+    ``cfg.raw_routes``.
+    """
+    pts = grid.get("points_xy") or [center_of(r, c, 1.0) for r, c in grid["cells"]]
+    pts = [(float(x), float(y)) for x, y in pts]
+    if controller == "ga" and grid["success"]:  # the walk stops within 1 m: finish on the goal
+        pts = [*pts, center_of(*episode.layout.goal, 1.0)]
+    if cfg.raw_routes:
+        return pts
+    lay = episode.layout
+    return drivable_route(pts, lay.tau, 1.0, blocked=lay.blocked, tau_min=cfg.robot.tau_threshold)
+
+
 # ------------------------------------------------------------------------------------------------------
 # The whole run
 
@@ -610,15 +639,16 @@ def validate(
     if not sources:
         raise InputError("expected at least one terrain source", field="dem")
     policies = load_controllers(list(controllers), cfg)
-    seeds = episode_seeds(cfg.seed, cfg.episodes)
     t0 = time.perf_counter()
     draws = {
-        s: draw_episodes(
+        s: select_episodes(
             s,
             size=cfg.size,
-            seeds=seeds,
+            seed=cfg.seed,
+            episodes=cfg.episodes,
             obstacle_fraction=cfg.obstacle_fraction,
             path_planner=cfg.path_planner,
+            max_slope_p90=cfg.max_slope_p90,
         )
         for s in sources
     }
@@ -651,14 +681,16 @@ def validate(
                         speed_mps=cfg.speed_mps,
                         rng=np.random.default_rng([cfg.seed, ep.index, 99]),
                     )
-                grid.update(twin_verdict(ep, grid, controller=name, limits=cfg.robot))
                 if name in ROUTE_CONTROLLERS:
-                    pts = grid.get("points_xy") or [center_of(r, c, 1.0) for r, c in grid["cells"]]
-                    if name == "ga" and grid["success"]:  # the walk stops within 1 m: finish on the goal
-                        pts = [*pts, center_of(*ep.layout.goal, 1.0)]
+                    pts = route_to_drive(ep, grid, name, cfg)
+                    grid["route_xy"] = [[round(x, 3), round(y, 3)] for x, y in pts]
+                    # the twin walks the route the robot is given (the same cells, fewer turns)
+                    walked = {**grid, "cells": [list(c) for c in route_cells(pts, 1.0, ep.layout.tau.shape)]}
+                    grid.update(twin_verdict(ep, walked, controller=name, limits=cfg.robot))
                     phys = drive_route(ep, pts, cfg, rng)
                 else:
                     assert policy is not None  # only "ga" has no policy, and it drives a route
+                    grid.update(twin_verdict(ep, grid, controller=name, limits=cfg.robot))
                     phys = drive_policy(ep, policy, cfg, rng)
                 if phys["end"] is not None:
                     phys.update(failure_kind(phys["outcome"], phys["end"], cfg.robot))
@@ -672,6 +704,7 @@ def validate(
                         "start": list(ep.layout.start),
                         "goal": list(ep.layout.goal),
                         "shortest_steps": ep.layout.shortest_steps,
+                        "slope_p90_deg": round(crop_slope_p90(ep.layout), 2),
                         "grid": grid,
                         "physics": phys,
                     }
@@ -809,7 +842,8 @@ def _plots(result: dict, out: Path) -> dict[str, Path]:
     fig = Figure(figsize=(4.8 * len(tiles), 4.6))
     axes = fig.subplots(1, len(tiles), squeeze=False)
     for ax, t in zip(axes[0], result["tiles"], strict=True):
-        eps = [e for e in result["episodes"] if e["tile"] == t["tile"] and e["index"] == 0]
+        first = min((e["index"] for e in result["episodes"] if e["tile"] == t["tile"]), default=None)
+        eps = [e for e in result["episodes"] if e["tile"] == t["tile"] and e["index"] == first]
         if not eps:
             continue
         from policies.validation_grid import draw_episodes as _draw

@@ -227,7 +227,8 @@ def test_follower_reports_a_turn_it_cannot_make_and_holds_instead_of_spinning():
     f = make_follower(world, "ugv1")
     _drive(world, f, 0.2)  # land first (no route: it holds), as the matrix's pivot trial settles first
     f.set_route([[3.0, 4.0]])  # 90 deg to the left, 1 m away: a pivot, no room for an arc
-    _drive(world, f, 4.0)
+    # the held pivot stalls, is turned on without the hold and stalls again: reported after ~4.5 s
+    _drive(world, f, 6.0)
     assert f.turn_blocked and "turn stalled" in f.blocked_reason
     assert not f.done
     speeds = []

@@ -283,3 +283,44 @@ def test_virtual_obstacles_are_blocked_for_the_sensing_policy(monkeypatch):
     assert seen
     for true8, obs in seen:
         np.testing.assert_array_equal(obs[2:] == -1.0, true8 == -1.0)
+
+
+def test_gentle_crop_filter_keeps_only_gentle_draws_in_draw_order():
+    from policies.validation_grid import crop_slope_p90, select_episodes
+
+    every = select_episodes("builtin", size=12, seed=3, episodes=12)
+    p90 = sorted(crop_slope_p90(e.layout) for e in every)
+    limit = p90[len(p90) // 2]  # about half of the draws qualify
+    kept = select_episodes("builtin", size=12, seed=3, episodes=3, max_slope_p90=limit)
+    assert len(kept) == 3 and all(crop_slope_p90(e.layout) < limit for e in kept)
+    # a kept episode is the same draw as without the filter: same index, seed, crop, start and goal
+    by_index = {e.index: e for e in every}
+    for e in kept:
+        twin = by_index.get(e.index)
+        if twin is not None:
+            assert (e.seed, e.layout.origin, e.layout.start, e.layout.goal) == (
+                twin.seed,
+                twin.layout.origin,
+                twin.layout.start,
+                twin.layout.goal,
+            )
+    assert [e.index for e in kept] == sorted(e.index for e in kept)
+    first = min(i for i, e in by_index.items() if crop_slope_p90(e.layout) < limit)
+    assert kept[0].index == first
+    with pytest.raises(InputError, match="nine cells in ten"):
+        select_episodes("builtin", size=12, seed=3, episodes=2, max_slope_p90=0.001)
+    with pytest.raises(InputError):
+        ValidationConfig(max_slope_p90=-1.0)
+
+
+def test_validate_cli_takes_the_gentle_filter(tmp_path):
+    out = tmp_path / "v"
+    args = ["validate", "--controller", "astar", "--dem", "flat", "--episodes", "1", "--size", "8"]
+    rc = main([*args, "--max-slope-p90", "13", "--out", str(out), "--quiet"])
+    assert rc == 0
+    data = json.loads((out / "validation.json").read_text())
+    assert data["config"]["max_slope_p90"] == 13.0
+    assert all(e["slope_p90_deg"] < 13.0 for e in data["episodes"])
+    for e in data["episodes"]:  # the route driven: made drivable, from the start to the goal centre
+        assert e["grid"]["route_xy"][0] == [e["start"][1] + 0.5, e["start"][0] + 0.5]
+        assert e["grid"]["route_xy"][-1] == [e["goal"][1] + 0.5, e["goal"][0] + 0.5]

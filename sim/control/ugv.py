@@ -99,6 +99,10 @@ class UgvControlConfig:
     turn_active_rad: float = 0.3  # a turn is under way while the heading error exceeds this (~17 deg)
     turn_progress_rad: float = 0.05  # a turn gaining less than this (~3 deg) of heading ...
     turn_stall_s: float = 2.0  # ... in this long is reported as a turn it cannot make
+    # a pivot held in place (sim.follower) that turns less than pivot_hold_progress_rad in
+    # pivot_hold_stall_s is turned on without the hold and with the whole yaw authority (it slides)
+    pivot_hold_progress_rad: float = 0.1  # ~6 deg
+    pivot_hold_stall_s: float = 1.0
 
 
 class PursuitCommand(NamedTuple):
