@@ -35,8 +35,9 @@ from models.errors import InputError
 #: the placeholders marked so).
 SOURCES: dict[str, str] = {
     "tau_threshold": (
-        "docs/calibration.md: Youden-J threshold of the route's min tau on the tuning split "
-        "(610 trials; held out TPR 0.83, FPR 0.09)"
+        "docs/calibration.md, 'Re-run with the one-motor-per-side drivetrain': Youden-J threshold of the "
+        "route's min tau (FuzzyConfig()) on the tuning split of 610 trials driven with today's robot "
+        "(held out TPR 0.93, FPR 0.06; round 1's four-servo robot gave 0.249)"
     ),
     "max_climb_deg": (
         "docs/calibration.md, 'What the trials say': clean 12 m ramps reach the goal up to 35 deg "
@@ -70,7 +71,7 @@ class RobotLimits:
 
     """
 
-    tau_threshold: float = 0.249
+    tau_threshold: float = 0.158
     max_climb_deg: float = 35.0
     max_descent_deg: float = 35.0
     max_pivot_slope_deg: float = 35.0

@@ -22,8 +22,8 @@ It is for *planned* routes (one goal at the end); a route whose order matters in
 that revisits a point on purpose) is handed to the follower as it is.
 
 API: ``drivable_route(points_xy, tau, cell_size, *, blocked=None, tau_min=0.0, loop_m=0.3,
-corridor_m=0.2, mean_slack=0.02) -> list[(x, y)]``; ``route_cells(points_xy, cell_size, shape)`` the
-cells a polyline crosses, in order (what the grid twin walks).
+corridor_m=0.2, mean_slack=0.02) -> list[(x, y)]``; ``polyline_cells(points_xy, cell_size, shape)``
+the cells a polyline crosses, in order (what the grid twin walks).
 """
 
 from __future__ import annotations
@@ -34,7 +34,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-_SAMPLE_M = 0.1  # spacing of the samples along a segment (m): a tenth of a 1 m cell
+from mission.calibration import route_cells as straight_cells
+from models.errors import InputError
 
 
 def _drop_loops(pts: list[tuple[float, float]], loop_m: float) -> list[tuple[float, float]]:
@@ -53,42 +54,37 @@ def _drop_loops(pts: list[tuple[float, float]], loop_m: float) -> list[tuple[flo
     return out
 
 
-def _samples(a: tuple[float, float], b: tuple[float, float], corridor_m: float) -> np.ndarray:
-    """(k, 2) points along a-b and along its two sides ``corridor_m`` away (metres)."""
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    length = math.hypot(dx, dy)
-    k = max(2, math.ceil(length / _SAMPLE_M) + 1)
-    t = np.linspace(0.0, 1.0, k)
-    line = np.column_stack([a[0] + t * dx, a[1] + t * dy])
-    if corridor_m <= 0.0 or length < 1e-9:
-        return line
-    nx, ny = -dy / length * corridor_m, dx / length * corridor_m
-    off = np.array([nx, ny])
-    return np.vstack([line, line + off, line - off])
-
-
-def _cells_under(
-    xy: np.ndarray, cell_size: float, shape: tuple[int, int]
-) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Row and column indices of the cells under points ``xy`` and whether all lie on the grid."""
-    r = np.floor(xy[:, 1] / cell_size).astype(np.int64)
-    c = np.floor(xy[:, 0] / cell_size).astype(np.int64)
-    inside = bool(((r >= 0) & (r < shape[0]) & (c >= 0) & (c < shape[1])).all())
-    return r, c, inside
-
-
-def route_cells(
+def polyline_cells(
     points_xy: Sequence[Sequence[float]], cell_size: float, shape: tuple[int, int]
 ) -> list[tuple[int, int]]:
-    """The grid cells the polyline ``points_xy`` (metres) passes over, in order, without repeats."""
-    out: list[tuple[int, int]] = []
+    """The grid cells the polyline ``points_xy`` (metres, on the grid) passes over, in order, no repeats.
+
+    Each leg's cells are mission.calibration.route_cells' (the cells under a straight route).
+    """
     pts = [(float(p[0]), float(p[1])) for p in points_xy]
-    for a, b in zip(pts, pts[1:] or pts, strict=False):
-        r, c, _ = _cells_under(_samples(a, b, 0.0), cell_size, shape)
-        for rc in zip(r.tolist(), c.tolist(), strict=True):
-            if 0 <= rc[0] < shape[0] and 0 <= rc[1] < shape[1] and (not out or out[-1] != rc):
-                out.append(rc)
+    out: list[tuple[int, int]] = []
+    for a, b in itertools.pairwise(pts) if len(pts) > 1 else [(pts[0], pts[0])]:
+        for r, c in straight_cells(shape, cell_size, a, b).tolist():
+            if not out or out[-1] != (r, c):
+                out.append((r, c))
     return out
+
+
+def _side_cells(
+    a: tuple[float, float], b: tuple[float, float], offset_m: float, cell_size: float, shape: tuple[int, int]
+) -> np.ndarray | None:
+    """Cells under a-b and under its two sides ``offset_m`` away, (K, 2); None if a side leaves the grid."""
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    length = math.hypot(dx, dy)
+    lines = [(a, b)]
+    if offset_m > 0.0 and length > 1e-9:
+        nx, ny = -dy / length * offset_m, dx / length * offset_m
+        for k in (1.0, -1.0):
+            lines.append(((a[0] + k * nx, a[1] + k * ny), (b[0] + k * nx, b[1] + k * ny)))
+    try:
+        return np.vstack([straight_cells(shape, cell_size, p, q) for p, q in lines])
+    except InputError:  # a side runs off the grid
+        return None
 
 
 def drivable_route(
@@ -113,19 +109,15 @@ def drivable_route(
     pts = _drop_loops(pts, loop_m)
     shape = tau.shape
     no_go = np.zeros(shape, dtype=bool) if blocked is None else np.asarray(blocked, dtype=bool)
-    # tau of each stretch of the route between consecutive points (its samples' cells)
-    seg_tau = []
-    for a, b in itertools.pairwise(pts):
-        r, c, _ = _cells_under(_samples(a, b, 0.0), cell_size, shape)
-        r, c = np.clip(r, 0, shape[0] - 1), np.clip(c, 0, shape[1] - 1)
-        seg_tau.append(tau[r, c])
+    # tau of each stretch of the route between consecutive points (the cells under it)
+    seg_tau = [tau[tuple(straight_cells(shape, cell_size, a, b).T)] for a, b in itertools.pairwise(pts)]
 
     def acceptable(i: int, j: int) -> bool:
-        r, c, inside = _cells_under(_samples(pts[i], pts[j], corridor_m), cell_size, shape)
-        if not inside or no_go[r, c].any():
+        cells = _side_cells(pts[i], pts[j], corridor_m, cell_size, shape)
+        if cells is None or no_go[cells[:, 0], cells[:, 1]].any():
             return False
         old = np.concatenate(seg_tau[i:j])
-        new = tau[r, c]
+        new = tau[cells[:, 0], cells[:, 1]]
         floor = max(tau_min, float(old.min()))
         return float(new.min()) >= floor - 1e-9 and float(new.mean()) >= float(old.mean()) - mean_slack
 

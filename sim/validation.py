@@ -66,7 +66,7 @@ from mission.features import slope_map_deg
 from mission.ga import closest_point_on_polyline
 from mission.grid import center_of
 from mission.robot_limits import RobotLimits
-from mission.route_shaping import drivable_route, route_cells
+from mission.route_shaping import drivable_route, polyline_cells
 from models.errors import InputError, PhysicsError
 from models.outputs import prepare_out_dir, write_json, write_text
 from models.scene import RobotPlacement
@@ -685,7 +685,8 @@ def validate(
                     pts = route_to_drive(ep, grid, name, cfg)
                     grid["route_xy"] = [[round(x, 3), round(y, 3)] for x, y in pts]
                     # the twin walks the route the robot is given (the same cells, fewer turns)
-                    walked = {**grid, "cells": [list(c) for c in route_cells(pts, 1.0, ep.layout.tau.shape)]}
+                    under = polyline_cells(pts, 1.0, ep.layout.tau.shape)
+                    walked = {**grid, "cells": [list(c) for c in under]}
                     grid.update(twin_verdict(ep, walked, controller=name, limits=cfg.robot))
                     phys = drive_route(ep, pts, cfg, rng)
                 else:

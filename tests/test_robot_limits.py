@@ -24,7 +24,7 @@ from policies.validation_grid import (
 def test_defaults_have_sources_and_load_from_json(tmp_path):
     lim = RobotLimits()
     assert set(SOURCES) == set(lim.to_dict()["limits"])
-    assert lim.tau_threshold == pytest.approx(0.249)  # docs/calibration.md
+    assert lim.tau_threshold == pytest.approx(0.158)  # docs/calibration.md
     p = tmp_path / "limits.json"
     p.write_text(json.dumps({"max_pivot_slope_deg": 18.0}))
     got = RobotLimits.load(p)
@@ -53,7 +53,7 @@ def test_climb_descent_tau_and_pivot_rules():
     assert (
         first_violation(east, height, tau, slope, 1.0, RobotLimits(max_climb_deg=45.0), pivots=False) is None
     )
-    tau[1, 1] = 0.2
+    tau[1, 1] = 0.1  # under the threshold (0.158)
     assert first_violation(east, height, tau, slope, 1.0, RobotLimits(), pivots=False).rule == "tau"
     # a 90 deg turn in cell (1, 2), whose slope feature is 40 deg (its east neighbour is the step)
     tau[1, 1] = 0.8

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from mission.route_shaping import drivable_route, route_cells
+from mission.route_shaping import drivable_route, polyline_cells
 
 
 def _centres(cells):
@@ -44,14 +44,14 @@ def test_a_shortcut_never_crosses_a_weaker_or_blocked_cell():
     tau[3:, :3] = 0.1  # a weak block inside the staircase's corner
     pts = _centres([(0, 0), (1, 0), (2, 0), (2, 1), (2, 2), (2, 3), (3, 3), (4, 3), (5, 3), (6, 3)])
     out = drivable_route(pts, tau, 1.0)
-    cells = route_cells(out, 1.0, tau.shape)
+    cells = polyline_cells(out, 1.0, tau.shape)
     assert min(tau[r, c] for r, c in cells) >= 0.8  # the planned route's weakest cell
     blocked = np.zeros((8, 8), dtype=bool)
     blocked[1, 1] = True
     straight = drivable_route(
         _centres([(0, 0), (0, 1), (0, 2), (1, 2), (2, 2)]), np.full((8, 8), 0.8), 1.0, blocked=blocked
     )
-    assert (1, 1) not in route_cells(straight, 1.0, (8, 8))
+    assert (1, 1) not in polyline_cells(straight, 1.0, (8, 8))
     # the same route with tau_min above the ground's tau: nothing may be shortcut
     assert len(drivable_route(pts, tau, 1.0, tau_min=0.9)) == len(pts)
 
@@ -67,7 +67,7 @@ def test_an_oscillation_is_cut_out_and_the_end_is_kept():
 
 def test_short_routes_and_route_cells():
     assert drivable_route([(0.5, 0.5), (3.5, 0.5)], np.ones((4, 4)), 1.0) == [(0.5, 0.5), (3.5, 0.5)]
-    assert route_cells([(0.5, 0.5), (2.5, 0.5), (2.5, 2.5)], 1.0, (4, 4)) == [
+    assert polyline_cells([(0.5, 0.5), (2.5, 0.5), (2.5, 2.5)], 1.0, (4, 4)) == [
         (0, 0),
         (0, 1),
         (0, 2),

@@ -118,7 +118,7 @@ def test_astar_on_a_procedural_tile_writes_json_and_table(tmp_path):
         "predicted_success",
         "predicted_failure",
     } <= set(ep["grid"])
-    assert doc["config"]["robot"]["tau_threshold"] == pytest.approx(0.249)  # the twin's limits are recorded
+    assert doc["config"]["robot"]["tau_threshold"] == pytest.approx(0.158)  # the twin's limits are recorded
     assert ep["physics"]["energy_j"] > 0
     assert ep["physics"]["path_m"] > 0
     (row,) = doc["rows"]
