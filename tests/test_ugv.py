@@ -234,3 +234,27 @@ def test_follower_reports_a_turn_it_cannot_make_and_holds_instead_of_spinning():
     speeds = []
     _drive(world, f, 1.0, lambda: speeds.append(np.abs(world.joint_velocities("ugv1")).max()))
     assert max(speeds) < 0.5  # braked: the wheels no longer spin in place
+
+
+def test_a_held_pivot_that_barely_turns_on_real_steep_ground_is_turned_on_unheld(dem_dir):
+    """Greedy's first turn of gabilan 30 x 30 episode 1 (docs/robots.md): 118 deg facing down 27 deg.
+
+    Held in place, that pivot crept at 1-3 deg/s and was then reported; turned on unheld it is made.
+    """
+    from policies.validation_grid import select_episodes
+    from sim.validation import physics_terrain
+
+    source = dem_dir / "lsdtopotools_ExampleTopoDatasets" / "gabilan.bil"
+    if not source.exists():
+        pytest.skip("gabilan tile not in the shared data")
+    ep = select_episodes(str(source), size=30, seed=0, episodes=2)[1]
+    r, c = ep.layout.start
+    x, y = c + 3.5, r + 3.5  # the physics tile pads the crop by 3 cells
+    world = World.build(physics_terrain(ep, 3), [RobotPlacement("ugv1", "ugv", x, y, math.radians(-168.0))])
+    f = make_follower(world, "ugv1", speed=1.0)
+    _drive(world, f, 0.5)
+    f.set_route([[x, y + 1.0]])  # the next cell north: 118 deg clockwise from the start heading
+    unheld = []
+    _drive(world, f, 15.0, lambda: unheld.append(f._full_pivot))
+    assert any(unheld)  # the held pivot stalled and was turned on without the hold
+    assert f.done and not f.turn_blocked
