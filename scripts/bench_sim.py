@@ -90,16 +90,20 @@ def baseline_scene():
     return replace(SceneOptions(), midphase=True, warmstart=True, airborne_clearance_m=None)
 
 
-def build(terrain, options=None):
-    """The world with the four robots placed at the start of their routes (``options``: SceneOptions)."""
+def build(terrain, options=None, rates=None):
+    """The world with the four robots placed at the start of their routes (``options``: SceneOptions).
+
+    ``rates`` (sim.rates.Rates): another physics step (``--physics-dt``); default the project's 2 ms.
+    """
     from models.scene import RobotPlacement, SceneOptions
+    from sim.rates import DEFAULT_RATES
     from sim.world import World
 
     placements = []
     for name, (kind, pts) in routes(terrain).items():
         (x0, y0), (x1, y1) = pts[0], pts[1]
         placements.append(RobotPlacement(name, kind, x0, y0, math.atan2(y1 - y0, x1 - x0)))
-    return World.build(terrain, placements, options=options or SceneOptions())
+    return World.build(terrain, placements, options=options or SceneOptions(), rates=rates or DEFAULT_RATES)
 
 
 def _figures(sim_s: float, wall: float, cpu: float) -> dict:
@@ -130,12 +134,12 @@ def run_physics_only(terrain, sim_s: float, options=None) -> dict:
     return _figures(world.time_s, wall, cpu)
 
 
-def run_controlled(terrain, sim_s: float, log_path: Path | None = None, options=None) -> dict:
+def run_controlled(terrain, sim_s: float, log_path: Path | None = None, options=None, rates=None) -> dict:
     """Step with every follower running (and, with ``log_path``, the MCAP log of `mps sim`)."""
     from sim.follower import make_follower
     from sim.recorder import Recorder
 
-    world = build(terrain, options)
+    world = build(terrain, options, rates)
     followers = {}
     for name, (kind, pts) in routes(terrain).items():
         kw = {"altitude": 10.0} if kind == "uav" else {}
@@ -164,6 +168,7 @@ def run_controlled(terrain, sim_s: float, log_path: Path | None = None, options=
     return _figures(world.time_s, wall, cpu) | {
         "routes_done": sorted(n for n, f in followers.items() if f.done),
         "max_cross_track_m": {n: round(f.max_cross_track_error_m, 3) for n, f in followers.items()},
+        "end_xyz": {n: [round(float(v), 4) for v in world.pose(n).position] for n in world.robots},
     }
 
 
@@ -285,6 +290,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=60, help="frames per render measurement")
     ap.add_argument("--cells", type=int, default=256, help="heightfield size in cells (square)")
     ap.add_argument("--no-render", action="store_true", help="skip the render measurement")
+    ap.add_argument(
+        "--physics-dt",
+        type=float,
+        default=None,
+        metavar="S",
+        help="also run the DEM with controllers at this physics step (s), interleaved with the 2 ms one",
+    )
     args = ap.parse_args(argv)
 
     terrain = bench_terrain(args.cells)
@@ -325,6 +337,11 @@ def main(argv: list[str] | None = None) -> int:
             "base_proc_physics_only": lambda: run_physics_only(proc, sim_s, base),
             "base_proc_with_controllers": lambda: run_controlled(proc, sim_s, options=base),
         }
+    if args.physics_dt is not None:
+        from sim.rates import Rates
+
+        other = Rates(physics_dt=args.physics_dt)
+        fns["dt_with_controllers"] = lambda: run_controlled(terrain, sim_s, options=now, rates=other)
     res = interleaved(fns, reps)
     with tempfile.TemporaryDirectory() as tmp:
         logged = best_of(lambda: run_controlled(terrain, sim_s, Path(tmp) / "bench.mcap", options=now), reps)
@@ -364,6 +381,20 @@ def main(argv: list[str] | None = None) -> int:
                 for k, (a, b) in pairs.items()
             },
         }
+    if args.physics_dt is not None:
+        a, b = res["dt_with_controllers"], res["with_controllers"]
+        moved = {  # how far each robot ends from where it ends at 2 ms (m)
+            n: math.dist(a["end_xyz"][n], b["end_xyz"][n]) for n in b["end_xyz"]
+        }
+        report["physics_dt"] = {
+            "physics_dt_s": args.physics_dt,
+            "with_controllers": a,
+            "speedup": {
+                "wall": a["real_time_factor"] / b["real_time_factor"],
+                "cpu": a["cpu_real_time_factor"] / b["cpu_real_time_factor"],
+            },
+            "end_difference_m": moved,
+        }
     report["goal_real_time_factor"] = 50.0
     report["meets_goal"] = ctrl["real_time_factor"] >= 50.0
     report["meets_goal_cpu"] = ctrl["cpu_real_time_factor"] >= 50.0
@@ -387,6 +418,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.baseline:
         summary["speedup_vs_baseline"] = {
             k: {kk: round(vv, 3) for kk, vv in v.items()} for k, v in report["baseline"]["speedup"].items()
+        }
+    if args.physics_dt is not None:
+        pdt = report["physics_dt"]
+        summary["physics_dt"] = {
+            "dt_s": args.physics_dt,
+            "with_controllers": round(pdt["with_controllers"]["real_time_factor"], 1),
+            "with_controllers_cpu": round(pdt["with_controllers"]["cpu_real_time_factor"], 1),
+            "speedup": {k: round(v, 3) for k, v in pdt["speedup"].items()},
+            "end_difference_m": {k: round(v, 3) for k, v in pdt["end_difference_m"].items()},
         }
     print(json.dumps(summary | {"render": report.get("render")}, indent=2))
     print(f"wrote {out}", file=sys.stderr)

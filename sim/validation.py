@@ -216,7 +216,12 @@ class _Drive:
     """World, follower, sensor and meters of one physics episode; ``tick()`` advances one control period."""
 
     def __init__(
-        self, episode: Episode, cfg: ValidationConfig, rng: np.random.Generator, first_xy: tuple[float, float]
+        self,
+        episode: Episode,
+        cfg: ValidationConfig,
+        rng: np.random.Generator,
+        first_xy: tuple[float, float],
+        sensing: bool = True,
     ) -> None:
         self.cfg = cfg
         self.pad = cfg.pad_cells
@@ -230,7 +235,10 @@ class _Drive:
         yaw += float(rng.uniform(-cfg.limits.yaw_jitter_rad, cfg.limits.yaw_jitter_rad))
         self.world = World.build(self.terrain, [RobotPlacement(_ROBOT, "ugv", sx, sy, yaw)])
         self.follower = make_follower(self.world, _ROBOT, speed=cfg.speed_mps)
-        self.sensor = TerrainSensor(self.world, _ROBOT, lidar=cfg.lidar, map_shape=(cfg.map_cells,) * 2)
+        # a route drive reads nothing from the LiDAR (the route is planned on the grid): no scans, the
+        # same physics (the sensor only reads the world)
+        shape = (cfg.map_cells,) * 2
+        self.sensor = TerrainSensor(self.world, _ROBOT, lidar=cfg.lidar, map_shape=shape) if sensing else None
         self.meter = WheelMeter(self.world)
         self.ticks = 0
         self.positions: list[tuple[float, float]] = [(sx, sy)]
@@ -275,14 +283,15 @@ class _Drive:
         if self.ticks % 5 == 0:  # 10 Hz at the 50 Hz control rate
             self.positions.append((x, y))
         self.progress_hist.append(self.progress_base + self.follower.progress_m)
-        if self.ticks % self.sensor.every == 0:
+        if self.sensor is not None and self.ticks % self.sensor.every == 0:
             self.sensor.update(self.rng)
 
     def settle(self) -> None:
         """Stand braked for the settle time, then take a first scan."""
         while self.world.time_s < self.cfg.limits.settle_s:
             self.tick()
-        self.sensor.update(self.rng)
+        if self.sensor is not None:
+            self.sensor.update(self.rng)
         self.t0 = self.world.time_s
         self.progress_hist.clear()
         self.meter.energy_j = 0.0
@@ -420,6 +429,7 @@ def _sensed_tau8(drive: _Drive, env: TerrainNavEnv, cell: tuple[int, int]) -> tu
     The one neighbour-tau definition (mission.traversability.neighbour_tau) on the UGV's sensed map:
     off-grid and obstacle cells -1, a free neighbour not sensed yet ``unknown_tau``.
     """
+    assert drive.sensor is not None  # a policy drive senses
     sensed = drive.sensor.neighbour_tau(
         cell, blocked=env.active_layout.blocked, grid_origin=(drive.pad, drive.pad), obstacle=OBSTACLE_OBS
     )
@@ -428,6 +438,7 @@ def _sensed_tau8(drive: _Drive, env: TerrainNavEnv, cell: tuple[int, int]) -> tu
 
 def _sensed_patch(drive: _Drive, env: TerrainNavEnv, cell: tuple[int, int], radius: int) -> np.ndarray:
     """The (2 radius + 1)^2 sensed tau window of the ``patch`` variant (obstacles/off-grid -1)."""
+    assert drive.sensor is not None  # a policy drive senses
     return drive.sensor.tau_window(
         cell,
         radius,
@@ -543,7 +554,7 @@ def drive_route(
     """
     off = cfg.pad_cells * 1.0
     pts = [(float(x) + off, float(y) + off) for x, y in points_xy]
-    drive = _Drive(episode, cfg, rng, pts[1] if len(pts) > 1 else pts[0])
+    drive = _Drive(episode, cfg, rng, pts[1] if len(pts) > 1 else pts[0], sensing=False)
     drive.settle()
     gx, gy = drive.xy_of(episode.layout.goal)
     length = float(np.hypot(*np.diff(np.asarray(pts), axis=0).T).sum()) if len(pts) > 1 else 0.0
