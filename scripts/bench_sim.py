@@ -96,8 +96,7 @@ def build(terrain, options=None, rates=None):
     ``rates`` (sim.rates.Rates): another physics step (``--physics-dt``); default the project's 2 ms.
     """
     from models.scene import RobotPlacement, SceneOptions
-    from sim.rates import DEFAULT_RATES
-    from sim.world import World
+    from sim.world import DEFAULT_RATES, World
 
     placements = []
     for name, (kind, pts) in routes(terrain).items():
