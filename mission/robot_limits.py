@@ -15,8 +15,9 @@ Rules (:func:`first_violation`, on 1 m DEM cells, a path of 4- or 8-connected ce
    centres, is steeper uphill than ``max_climb_deg`` or downhill than ``max_descent_deg``.
 3. ``pivot`` (per-cell drivers only): the heading changes by ``pivot_turn_deg`` or more at a cell (the
    follower then stops and turns on the spot) and that cell's slope feature exceeds
-   ``max_pivot_slope_deg``. Route drivers (A*, GA) hand the follower a whole route, whose pure pursuit
-   rounds most of the grid's corners without stopping, so the rule does not apply to them.
+   ``max_pivot_slope_deg``. Route drivers (A*, GA) hand the follower a whole route made drivable
+   (mission.route_shaping: no staircases, no loops), whose few gentle corners pure pursuit rounds
+   without stopping, so the rule does not apply to them; the twin walks the cells under that route.
 """
 
 from __future__ import annotations
