@@ -15,8 +15,9 @@ Rules (:func:`first_violation`, on 1 m DEM cells, a path of 4- or 8-connected ce
    centres, is steeper uphill than ``max_climb_deg`` or downhill than ``max_descent_deg``.
 3. ``pivot`` (per-cell drivers only): the heading changes by ``pivot_turn_deg`` or more at a cell (the
    follower then stops and turns on the spot) and that cell's slope feature exceeds
-   ``max_pivot_slope_deg``. Route drivers (A*, GA) hand the follower a whole route, whose pure pursuit
-   rounds most of the grid's corners without stopping, so the rule does not apply to them.
+   ``max_pivot_slope_deg``. Route drivers (A*, GA) hand the follower a whole route made drivable
+   (mission.route_shaping: no staircases, no loops), whose few gentle corners pure pursuit rounds
+   without stopping, so the rule does not apply to them; the twin walks the cells under that route.
 """
 
 from __future__ import annotations
@@ -35,8 +36,9 @@ from models.errors import InputError
 #: the placeholders marked so).
 SOURCES: dict[str, str] = {
     "tau_threshold": (
-        "docs/calibration.md: Youden-J threshold of the route's min tau on the tuning split "
-        "(610 trials; held out TPR 0.83, FPR 0.09)"
+        "docs/calibration.md, 'Re-run with the one-motor-per-side drivetrain': Youden-J threshold of the "
+        "route's min tau (FuzzyConfig()) on the tuning split of 610 trials driven with today's robot "
+        "(held out TPR 0.93, FPR 0.06; round 1's four-servo robot gave 0.249)"
     ),
     "max_climb_deg": (
         "docs/calibration.md, 'What the trials say': clean 12 m ramps reach the goal up to 35 deg "
@@ -70,7 +72,7 @@ class RobotLimits:
 
     """
 
-    tau_threshold: float = 0.249
+    tau_threshold: float = 0.158
     max_climb_deg: float = 35.0
     max_descent_deg: float = 35.0
     max_pivot_slope_deg: float = 35.0

@@ -71,6 +71,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="a policy's look-ahead: it stays K chosen cells ahead and the follower drives them as one "
         "route (default 4; 1 = one cell at a time, the thesis's execution)",
     )
+    p.add_argument(
+        "--max-slope-p90",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help="gentle ground: keep only crops with nine cells in ten under DEG of slope (drawn in order "
+        "from the same seeds; default: every crop)",
+    )
+    p.add_argument(
+        "--raw-routes",
+        action="store_true",
+        help="drive the A* and GA routes as planned (cell by cell) instead of made drivable "
+        "(mission.route_shaping: no loops, no staircases)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (checked before any drive)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -107,6 +121,8 @@ def run(args: argparse.Namespace) -> int:
         weights=_weights(args.weights),
         robot=robot,
         route_cells=args.route_cells,
+        raw_routes=args.raw_routes,
+        max_slope_p90=args.max_slope_p90,
     )
     load_controllers(args.controller, cfg)  # a missing weights file fails before any drive
     total = len(args.dem) * args.episodes * len(args.controller)

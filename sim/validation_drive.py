@@ -56,7 +56,7 @@ import numpy as np
 from mission.features import slope_map_deg
 from mission.ga import closest_point_on_polyline
 from mission.grid import center_of
-from models.errors import InputError, PhysicsError
+from models.errors import InputError, PhysicsError, RunError
 from models.scene import RobotPlacement
 from models.terrain import Terrain
 from policies.env import OBSTACLE_OBS, TerrainNavEnv, patch_observation, thesis_observation
@@ -126,7 +126,12 @@ class _Drive:
     """
 
     def __init__(
-        self, episode: Episode, cfg: ValidationConfig, rng: np.random.Generator, first_xy: tuple[float, float]
+        self,
+        episode: Episode,
+        cfg: ValidationConfig,
+        rng: np.random.Generator,
+        first_xy: tuple[float, float],
+        sensing: bool = True,
     ) -> None:
         self.cfg = cfg
         self.pad = cfg.pad_cells
@@ -140,7 +145,10 @@ class _Drive:
         yaw += float(rng.uniform(-cfg.limits.yaw_jitter_rad, cfg.limits.yaw_jitter_rad))
         self.world = World.build(self.terrain, [RobotPlacement(_ROBOT, "ugv", sx, sy, yaw)])
         self.follower = make_follower(self.world, _ROBOT, speed=cfg.speed_mps)
-        self.sensor = TerrainSensor(self.world, _ROBOT, lidar=cfg.lidar, map_shape=(cfg.map_cells,) * 2)
+        # a route drive reads nothing from the LiDAR (the route is planned on the grid): no scans, the
+        # same physics (the sensor only reads the world)
+        shape = (cfg.map_cells,) * 2
+        self.sensor = TerrainSensor(self.world, _ROBOT, lidar=cfg.lidar, map_shape=shape) if sensing else None
         self.meter = WheelMeter(self.world)
         self.positions: list[tuple[float, float]] = [(sx, sy)]
         self.driven = 0.0
@@ -155,10 +163,11 @@ class _Drive:
         self.time_limit_s = math.inf
         self.end_at_route_end = False
         self.detail: str | None = None  # the line saying why the episode ended
-        callbacks = [
-            RateCallback(10.0, self._log_position, "positions", at_start=False),
-            RateCallback(self.sensor.lidar.config.rate_hz, self._scan, "lidar", at_start=False),
-        ]
+        callbacks = [RateCallback(10.0, self._log_position, "positions", at_start=False)]
+        if self.sensor is not None:
+            callbacks.append(
+                RateCallback(self.sensor.lidar.config.rate_hz, self._scan, "lidar", at_start=False)
+            )
         self.runner = Runner(self.world, self, callbacks, on_physics_step=self.meter.on_physics_step)
         self.runner.reset()
 
@@ -223,14 +232,22 @@ class _Drive:
         self.positions.append(self._last)
 
     def _scan(self, world: World, t: float) -> None:
-        self.sensor.update(self.rng)
+        self.sensing.update(self.rng)
+
+    @property
+    def sensing(self) -> TerrainSensor:
+        """The UGV's LiDAR sensor (a policy drive's); a route drive has none (``sensing=False``)."""
+        if self.sensor is None:
+            raise RunError("this drive was built without sensing (a route drive)")
+        return self.sensor
 
     # -- the episode -------------------------------------------------------------------------------
     def settle(self) -> None:
         """Stand braked for the settle time, then take a first scan."""
         if self.world.time_s < self.cfg.limits.settle_s:
             self.runner.run(until=lambda: self.world.time_s >= self.cfg.limits.settle_s)
-        self.sensor.update(self.rng)
+        if self.sensor is not None:
+            self.sensor.update(self.rng)
         self.t0 = self.world.time_s
         self.progress_hist.clear()
         self.meter.energy_j = 0.0
@@ -376,7 +393,7 @@ def _sensed_tau8(drive: _Drive, env: TerrainNavEnv, cell: tuple[int, int]) -> tu
     The one neighbour-tau definition (mission.traversability.neighbour_tau) on the UGV's sensed map:
     off-grid and obstacle cells -1, a free neighbour not sensed yet ``unknown_tau``.
     """
-    sensed = drive.sensor.neighbour_tau(
+    sensed = drive.sensing.neighbour_tau(
         cell, blocked=env.active_layout.blocked, grid_origin=(drive.pad, drive.pad), obstacle=OBSTACLE_OBS
     )
     return np.where(np.isnan(sensed), drive.cfg.unknown_tau, sensed), sensed
@@ -384,7 +401,7 @@ def _sensed_tau8(drive: _Drive, env: TerrainNavEnv, cell: tuple[int, int]) -> tu
 
 def _sensed_patch(drive: _Drive, env: TerrainNavEnv, cell: tuple[int, int], radius: int) -> np.ndarray:
     """The (2 radius + 1)^2 sensed tau window of the ``patch`` variant (obstacles/off-grid -1)."""
-    return drive.sensor.tau_window(
+    return drive.sensing.tau_window(
         cell,
         radius,
         blocked=env.active_layout.blocked,
@@ -482,7 +499,7 @@ def drive_policy(
     # the first choice from a scan where the robot stands (the LiDAR sees all round); then the robot
     # stands facing its first chosen cell, as a route driver faces its first waypoint
     drive = _Drive(episode, cfg, rng, env.subgoal_xy())
-    drive.sensor.update(rng)
+    drive.sensing.update(rng)
     choose(drive)
     if pending:
         drive = _Drive(episode, cfg, rng, pending[0])
@@ -533,7 +550,7 @@ def drive_route(
     """
     off = cfg.pad_cells * 1.0
     pts = [(float(x) + off, float(y) + off) for x, y in points_xy]
-    drive = _Drive(episode, cfg, rng, pts[1] if len(pts) > 1 else pts[0])
+    drive = _Drive(episode, cfg, rng, pts[1] if len(pts) > 1 else pts[0], sensing=False)
     drive.settle()
     gx, gy = drive.xy_of(episode.layout.goal)
     length = float(np.hypot(*np.diff(np.asarray(pts), axis=0).T).sum()) if len(pts) > 1 else 0.0

@@ -134,7 +134,8 @@ def _plots(result: dict, out: Path) -> dict[str, Path]:
     fig = Figure(figsize=(4.8 * len(tiles), 4.6))
     axes = fig.subplots(1, len(tiles), squeeze=False)
     for ax, t in zip(axes[0], result["tiles"], strict=True):
-        eps = [e for e in result["episodes"] if e["tile"] == t["tile"] and e["index"] == 0]
+        first = min((e["index"] for e in result["episodes"] if e["tile"] == t["tile"]), default=None)
+        eps = [e for e in result["episodes"] if e["tile"] == t["tile"] and e["index"] == first]
         if not eps:
             continue
         from policies.validation_grid import draw_episodes as _draw
