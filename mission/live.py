@@ -1,6 +1,6 @@
 """Pure helpers of the live mission (``mps run``): re-auctions, routes from actual positions, gaps.
 
-The physics runner (sim.mission_task) calls these with what the robots actually did; nothing here
+The physics runner (sim.mission_reauction) calls these with what the robots actually did; nothing here
 imports mujoco, so every rule is testable on plain arrays.
 
 - :func:`reauction`: IACA (:func:`mission.iaca.run_iaca`) over the tasks not yet done, among the

@@ -7,7 +7,7 @@ the implementations live where they belong and are registered there by name, and
 
 * :data:`CONTROLLERS` - what drives a UGV. The learned and baseline policies are
   :data:`policies.policy.POLICIES` (every controller with ``policy=True``); ``ga`` is the GA local
-  planner (:mod:`mission.ga`, driven by :class:`sim.mission_task.GaDriver` in physics and by
+  planner (:mod:`mission.ga`, driven by :class:`sim.ga_driver.GaDriver` in physics and by
   :func:`policies.validation_grid.ga_grid_run` on the grid). The order is part of the contract:
   ``mps validate`` seeds each controller's episode with its index.
 * :data:`UGV_ESTIMATORS` - how a UGV bids on a leg in the auction (:class:`mission.plan.UgvEstimator`).

@@ -56,7 +56,8 @@ from models.outputs import RUN_OUTPUTS, RunFolder, atomic_path, check_out_dir
 from models.signals import interrupts
 from sim.mission_logs import LidarLog, MissionLog, log_blocked
 from sim.mission_outputs import draw_map, mission_summary
-from sim.mission_task import MissionConfig, MissionTask
+from sim.mission_state import MissionConfig
+from sim.mission_task import MissionTask
 from sim.render import RenderConfig
 from sim.run_loop import LoopOptions, RunShell, build_world, check_run_inputs, follow_name
 from sim.runner import RateCallback, Runner
@@ -92,7 +93,7 @@ class RunOptions(LoopOptions):
             spacing of the fuzzy model's lookup table for the sensed tau: (0.1, 0.0005) builds in
             about 0.5 s instead of about 6 s for the default (0.02, 0.0001), within 0.005 of it
             (docs/run.md); None keeps mission.fuzzy's default.
-        mission: the mission rules' settings (sim.mission_task.MissionConfig).
+        mission: the mission rules' settings (sim.mission_state.MissionConfig).
 
     """
 
@@ -137,7 +138,7 @@ def _check_controllers(scenario: Scenario, sensing: bool) -> None:
     """Refuse a UGV controller ``mps run`` does not drive, or one that reads sensed tau without sensing.
 
     The registry (mission.names) says which: A* routes; a learned policy (policies.load_policy) that
-    picks the next cell from the UGV's sensed tau; or the GA local planner (sim.mission_task.GaDriver)
+    picks the next cell from the UGV's sensed tau; or the GA local planner (sim.ga_driver.GaDriver)
     stepping 0.5..1 m at a time over the sensed sector taus. The last two need sensing on (docs/run.md).
     """
     supported, sensed = scenario_controllers(), sensing_controllers()
@@ -162,7 +163,7 @@ def _check_controllers(scenario: Scenario, sensing: bool) -> None:
 
 def _load_policies(scenario: Scenario) -> dict[str, Any]:
     from policies.policy import load_policy
-    from sim.mission_task import GaDriver
+    from sim.ga_driver import GaDriver
 
     out = {
         a.name: GaDriver() if a.controller == "ga" else load_policy(a.controller)

@@ -71,7 +71,7 @@ class ValidationConfig:
         reach_m: a policy-driven UGV picks its next cell this close to the target cell centre.
         goal_radius_m: the episode succeeds once the robot's centre is this close to the goal cell's
             centre (half a cell: the robot stands in the goal cell), checked every control tick.
-        unknown_tau: the tau a policy reads for a neighbour its LiDAR has not sensed (as sim.mission_task).
+        unknown_tau: the tau a policy reads for a neighbour its LiDAR has not sensed (as sim.mission_policy).
         lidar: LiDAR preset (sim.lidar.PRESETS).
         map_cells: side of the UGV's local elevation map, cells.
         pad_cells: physics margin around the crop, cells.

@@ -1,7 +1,7 @@
 """One neighbour tau (issue 10): the training env, mps eval, the runner and mps validate read the same values.
 
 Each reader is run on the same ground: the env (and so ``mps eval``, whose observations are the env's)
-reads the layout's per-cell tau map; the runner (sim.mission_task) and ``mps validate``
+reads the layout's per-cell tau map; the runner (sim.mission_policy) and ``mps validate``
 (sim.validation) read the UGV's sensed map, here a perfect one (every cell's DEM height), so the
 sensed values must equal the env's exactly where the sensed map covers the neighbour's 3x3 window.
 """
@@ -21,7 +21,8 @@ from mission.traversability import roughness_map_m
 from policies.env import TerrainNavEnv
 from policies.policy import load_policy
 from policies.validation_grid import Episode, draw_episodes, episode_seeds, nav_config
-from sim.mission_task import MissionConfig, MissionTask
+from sim.mission_state import MissionConfig
+from sim.mission_task import MissionTask
 from sim.validation import ValidationConfig
 from sim.validation_drive import _Drive, _sensed_tau8
 

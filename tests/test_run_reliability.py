@@ -63,7 +63,7 @@ def test_cli_exit_status_1_when_the_mission_cannot_succeed(tmp_path):
 
 
 def test_failed_ugv_returns_its_tasks_to_the_auction(tmp_path):
-    from sim.mission_task import MissionConfig
+    from sim.mission_state import MissionConfig
 
     two = SMALL.replace(
         '[[tasks]]\nname = "t_ugv"',
@@ -116,7 +116,7 @@ def test_sigterm_finalises_the_mcap_and_marks_the_summary(tmp_path):
 
 
 def test_assessment_gap_past_zeta_reauctions_the_remaining_tasks(tmp_path, monkeypatch):
-    import sim.mission_task as mt
+    import sim.mission_reauction as mt
 
     # stand-in for a route that turned out much longer than its bid: the gap jumps to 0.9 once the
     # UGV has driven 1 m since its last bid (max_reruns 3, at least 5 s apart)

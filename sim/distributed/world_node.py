@@ -64,7 +64,8 @@ from mission.distributed.messages import (
 )
 from mission.grid import center_of
 from sim.distributed.wire import ControlPlane
-from sim.mission_task import MissionConfig, MissionTask
+from sim.mission_state import MissionConfig
+from sim.mission_task import MissionTask
 
 if TYPE_CHECKING:
     from mission.plan import Plan
@@ -379,7 +380,7 @@ class WorldParticipant(MissionTask):
         """A policy UGV's route is its approximate path: the onboard policy picks each next cell.
 
         (Fig. 3.19, as in MissionTask: subgoals on the path, moves from the policy and the
-        robot's own LiDAR map; sim.mission_task.MissionTask._policy_move.)
+        robot's own LiDAR map; sim.mission_policy.PolicyDriving._policy_move.)
         """
         st = self.agents[name]
         cells = [self._cell_here(world, name)]
