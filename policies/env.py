@@ -1,5 +1,9 @@
 """The thesis's terrain-navigation MDP (section 3.4) as a Gymnasium environment.
 
+One module (over 500 lines) because it is one MDP: the episode draw, the approximate path and its
+re-plans, the observation variants and the reward all read the same episode state, and the physics
+env (sim.nav_physics) reuses them as one unit.
+
 One episode: a ``size x size`` crop of a terrain tile (1 m cells) with its per-cell traversability tau,
 random rectangular obstacles, a start and a goal, all drawn from the env's seeded generator
 (``reset(seed=...)``). The agent moves one cell per step, actions ``N, S, E, W`` (eq. 3.21; N = +row).

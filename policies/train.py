@@ -1,5 +1,9 @@
 """Training of the three learners of thesis 3.4: tabular Q (ours), DQN and A2C (stable-baselines3).
 
+One module (over 500 lines) because it is one procedure: configure, build the vectorised envs, train
+with checkpoints and evaluation, summarise convergence and write the artefacts; the parts share one
+config and one output folder and are not used apart.
+
 ``train(TrainConfig(...), out_dir)`` writes into ``out_dir``:
 
 * ``model.zip`` (A2C/DQN) or ``model.npz`` (tabular Q) and its sidecar ``model.json`` (algo, variant,

@@ -1,5 +1,9 @@
 """One physics episode of ``mps validate`` (sim.validation): a controller drives the physics UGV on a crop.
 
+One module (over 500 lines) because it is one algorithm, the physics episode: the padded tile, the
+drive as a runner task, its end conditions, the policy look-ahead and the physics record share the
+drive's state.
+
 The crop is the middle of a physics tile padded by :attr:`ValidationConfig.pad_cells` on every side
 (the real tile's own neighbours where the crop has them, the edge heights repeated otherwise), so the
 robot fits on the crop's border cells; grid cell (r, c) is physics cell (r + pad, c + pad). The drive

@@ -1,5 +1,9 @@
 """The MuJoCo world: one object holding the model, the data, the terrain and the rates, with named accessors.
 
+One module (over 500 lines) because it is the one owner of MjModel/MjData: building the scene,
+stepping, the state checks and the named accessors must stay together so that nothing else touches
+MuJoCo's arrays (a test holds stepping to this file).
+
 Everything that reads or drives the physics goes through a ``World`` (no module globals). Robots are looked
 up by name; their MJCF parts are ``<robot>/<part>`` (models.scene). ``step_control`` advances one control
 period (``rates.control_substeps`` physics steps with the controls held) and then checks the state: a

@@ -1,5 +1,8 @@
 """The physics world as one participant of a distributed run: it publishes robot states, applies commands.
 
+One module (over 500 lines) because it is one participant: the world's side of the protocol (states
+out, commands in, acks, liveliness, braking, the completion referee) shares one sync state.
+
 API (the runner calls the same hooks as on sim.mission_task.MissionTask)::
 
     node = WorldParticipant(plan, followers, plane, rng=rng, config=WorldConfig())
