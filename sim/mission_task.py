@@ -281,32 +281,53 @@ class MissionTask(PolicyDriving, LiveCbca, SituationAssessment):
         poses = {n: world.pose(n) for n in self.agents}
         self._track(poses)
         for n, st in self.agents.items():
-            if st.failed:
+            if st.failed or self._failed_now(world, n, poses[n], t):
                 continue
-            p = poses[n]
-            roll, pitch = abs(math.degrees(p.roll)), abs(math.degrees(p.pitch))
-            fail_at = self._fail_at.get(n)
-            if fail_at is not None and t + 1e-9 >= fail_at:
-                self._fail(world, n, f"injected failure at {fail_at:g} s (agents.fail_at_s)")
-                continue
-            if max(roll, pitch) > self.cfg.tip_limit_deg:
-                st.tipped = True
-                self._fail(world, n, f"tipped over (roll {roll:.0f}, pitch {pitch:.0f} deg)")
-                continue
-            for tname in list(st.bundle):
-                tx, ty = self.tasks[tname].position
-                if math.hypot(p.position[0] - tx, p.position[1] - ty) <= self.tasks[tname].radius:
-                    self._complete(world, n, tname)
-            if st.kind == "ugv":
-                self._check_stuck(world, n, p)
-                if n in self.policies and st.bundle and not st.safety and not st.held:
-                    self._policy_move(world, n, p)
+            self._agent_step(world, n, poses[n])
         self._reflexes(world, poses)
+        self._on_tick(world, t)
+        self._check_end(t)
+
+    def _failed_now(self, world: World, name: str, pose: Any, t: float) -> bool:
+        """Whether agent ``name`` fails at this tick: its injected failure time, or tipped over."""
+        st = self.agents[name]
+        fail_at = self._fail_at.get(name)
+        if fail_at is not None and t + 1e-9 >= fail_at and self._inject_failure(world, name, fail_at):
+            return True
+        roll, pitch = abs(math.degrees(pose.roll)), abs(math.degrees(pose.pitch))
+        if max(roll, pitch) > self.cfg.tip_limit_deg:
+            st.tipped = True
+            self._lose_agent(world, name, f"tipped over (roll {roll:.0f}, pitch {pitch:.0f} deg)")
+            return True
+        return False
+
+    def _inject_failure(self, world: World, name: str, fail_at: float) -> bool:
+        """``agents.fail_at_s`` has come for ``name``: it fails (True: nothing more for it this tick)."""
+        self._lose_agent(world, name, f"injected failure at {fail_at:g} s (agents.fail_at_s)")
+        return True
+
+    def _lose_agent(self, world: World, name: str, why: str) -> None:
+        """Agent ``name`` is lost (:meth:`_fail`: it brakes, its tasks are re-auctioned)."""
+        self._fail(world, name, why)
+
+    def _agent_step(self, world: World, name: str, pose: Any) -> None:
+        """A working agent's tick: the tasks it reaches, the stuck check, its policy's next move."""
+        st = self.agents[name]
+        for tname in list(st.bundle):
+            tx, ty = self.tasks[tname].position
+            if math.hypot(pose.position[0] - tx, pose.position[1] - ty) <= self.tasks[tname].radius:
+                self._complete(world, name, tname)
+        if st.kind == "ugv":
+            self._check_stuck(world, name, pose)
+            if name in self.policies and st.bundle and not st.safety and not st.held:
+                self._policy_move(world, name, pose)
+
+    def _on_tick(self, world: World, t: float) -> None:
+        """After the agents: at each mission tick, live CBCA and the situation assessment."""
         if t + 1e-9 >= self._next_tick_s:
             self._next_tick_s += self.tick_s
             with self._section("planning"):
                 self._mission_tick(world)
-        self._check_end(t)
 
     def _track(self, poses: dict[str, Any]) -> None:
         """Every control tick: each agent's metres driven (3-D; 2-D since its bid), max roll and pitch."""

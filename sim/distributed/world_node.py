@@ -246,36 +246,34 @@ class WorldParticipant(MissionTask):
             self.followers[n].route = None
         self._sync(world, first=True)
 
-    def after_step(self, world: World) -> None:
-        """Every control tick: statistics, physics failures, keep-out; at sync points the exchange."""
-        t = world.time_s
-        poses = {n: world.pose(n) for n in self.agents}
-        self._track(poses)
-        for n, st in self.agents.items():
-            if st.failed:
-                continue
-            p = poses[n]
-            roll, pitch = abs(math.degrees(p.roll)), abs(math.degrees(p.pitch))
-            fail_at = self._fail_at.get(n)
-            if fail_at is not None and t + 1e-9 >= fail_at and n not in self.killed:
-                if self.kill is not None:  # the agent's process dies; liveliness tells the world
-                    self.killed[n] = t
-                    self._kill_wall[n] = time.monotonic()
-                    self.kill(n)
-                else:
-                    self._lose(world, n, f"injected failure at {fail_at:g} s (agents.fail_at_s)")
-            elif max(roll, pitch) > self.cfg.tip_limit_deg:
-                st.tipped = True
-                self._lose(world, n, f"tipped over (roll {roll:.0f}, pitch {pitch:.0f} deg)")
-            else:
-                self._referee(world, n, p)
-                if n in self.policies and st.bundle and not st.safety:  # its onboard local planner
-                    self._policy_move(world, n, p)
-        self._reflexes(world, poses)
+    # MissionTask.after_step's steps, as the world participant takes them: it referees completions
+    # (the agents decide), an injected failure kills the agent's process, and sync points replace the
+    # mission tick.
+    def _inject_failure(self, world: World, name: str, fail_at: float) -> bool:
+        """The agent's process dies (liveliness tells the world); without processes the robot is lost."""
+        if self.kill is None:
+            self._lose(world, name, f"injected failure at {fail_at:g} s (agents.fail_at_s)")
+            return True
+        if name not in self.killed:
+            self.killed[name] = world.time_s
+            self._kill_wall[name] = time.monotonic()
+            self.kill(name)
+            return True
+        return False  # killed already: the robot drives on until its token is gone
+
+    def _lose_agent(self, world: World, name: str, why: str) -> None:
+        self._lose(world, name, why)
+
+    def _agent_step(self, world: World, name: str, pose: Any) -> None:
+        st = self.agents[name]
+        self._referee(world, name, pose)
+        if name in self.policies and st.bundle and not st.safety:  # its onboard local planner
+            self._policy_move(world, name, pose)
+
+    def _on_tick(self, world: World, t: float) -> None:
         self._ticks += 1
         if self._ticks % self._every == 0:
             self._sync(world)
-        self._check_end(t)
 
     # -- the exchange --------------------------------------------------------------------------------
     def _state(self, world: World, name: str) -> RobotState:
