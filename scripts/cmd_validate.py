@@ -71,6 +71,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="a policy's look-ahead: it stays K chosen cells ahead and the follower drives them as one "
         "route (default 4; 1 = one cell at a time, the thesis's execution)",
     )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="drive the episodes on N worker processes (default 1: in this process); the same results",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (checked before any drive)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -92,9 +99,12 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from mission.robot_limits import RobotLimits
+    from models.errors import InputError
     from models.outputs import check_out_dir
     from sim.validation import ValidationConfig, load_controllers, validate, write_validation
 
+    if args.workers < 1:
+        raise InputError(f"expected a number of worker processes >= 1, got {args.workers}", field="--workers")
     check_out_dir(args.out)
     robot = RobotLimits.load(args.robot_limits) if args.robot_limits is not None else RobotLimits()
     cfg = ValidationConfig(
@@ -109,6 +119,10 @@ def run(args: argparse.Namespace) -> int:
         route_cells=args.route_cells,
     )
     load_controllers(args.controller, cfg)  # a missing weights file fails before any drive
+    if args.workers > 1:  # the workers' fork server warms up while this process draws the episodes
+        from sim.validation_pool import start_server
+
+        start_server()
     total = len(args.dem) * args.episodes * len(args.controller)
     bar = tqdm(total=total, disable=args.quiet, desc="validate", unit="drive")
 
@@ -117,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
         bar.update(1)
 
     try:
-        res = validate(args.controller, args.dem, cfg, progress=progress)
+        res = validate(args.controller, args.dem, cfg, progress=progress, workers=args.workers)
     finally:
         bar.close()
     command = (

@@ -157,13 +157,17 @@ def validate(
     config: ValidationConfig | None = None,
     *,
     progress=None,
+    workers: int = 1,
+    only: frozenset[tuple[str, int, str]] | None = None,
 ) -> dict:
     """Run every controller on every source's seeded episodes, on the grid and in physics.
 
     Returns ``{"config", "controllers", "tiles", "rows", "episodes", "wall_s"}``: ``rows`` is
     :func:`policies.validation_grid.aggregate`'s table, ``episodes`` the paired records
     ``{"controller", "tile", "source", "index", "seed", "start", "goal", "grid", "physics"}``.
-    ``progress`` is an optional callable ``(done, total, label)``.
+    ``progress`` is an optional callable ``(done, total, label)``. ``workers`` > 1 runs the drives on
+    that many processes (sim.validation_pool; the same records, in the same order); ``only`` (a set of
+    ``(source, episode index, controller)``) runs just those drives (a worker's share).
     """
     cfg = config if config is not None else ValidationConfig()
     if not controllers:
@@ -186,10 +190,18 @@ def validate(
     total = len(sources) * cfg.episodes * len(policies)
     done = 0
     records = []
+    if workers != 1 and only is None:  # the same drives on worker processes, records in this loop's order
+        from sim.validation_pool import pooled_records
+
+        keys = [(s, ep.index, name) for s, eps in draws.items() for ep in eps for name in policies]
+        records = pooled_records(keys, cfg, workers=workers, progress=progress)
+        only = frozenset()  # every drive is done: the loop below skips them all
     for source, episodes in draws.items():
         envs: dict[str, TerrainNavEnv] = {}
         for ep in episodes:
             for name, policy in policies.items():
+                if only is not None and (source, ep.index, name) not in only:
+                    continue
                 rng = np.random.default_rng([cfg.seed, ep.index, CONTROLLERS.index(name)])
                 if policy is None:
                     grid = ga_grid_run(ep, speed_mps=cfg.speed_mps, limits=cfg.robot)

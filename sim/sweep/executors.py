@@ -9,13 +9,17 @@ inherited from the parent's threads (as with a Ray worker), and the planning sta
 once in the fork server (:data:`PRELOAD`), so a new pool starts in a fraction of a second. A run
 that kills its worker (a segfault in a native library) breaks the pool: the pool is rebuilt and
 the runs that were in flight go again, one at a time; one that kills its worker running alone is
-recorded as failed (``WorkerCrashed``), and the others go on.
+recorded as failed (``WorkerCrashed``), and the others go on. Workers ignore SIGINT: a terminal's
+Ctrl-C reaches the whole process group, and the parent (models.signals) stops them itself, with no
+traceback from each worker. ``mps validate --workers`` drives its episodes on the same pool
+(sim.validation_pool: its own ``preload`` and ``failed``).
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -65,18 +69,24 @@ def run_local(
     on_row: OnRow,
     *,
     workers: int,
-    fn: Callable[[RunTask], dict[str, Any]] = execute_run,
+    fn: Callable[[Any], dict[str, Any]] = execute_run,
+    preload: Sequence[str] = PRELOAD,
+    failed: Callable[[Any, str], dict[str, Any]] = failed_row,
 ) -> None:
-    """Run the tasks on ``workers`` local processes (module docstring); ``fn`` runs one task."""
+    """Run the tasks on ``workers`` local processes (module docstring); ``fn`` runs one task.
+
+    ``preload``: the modules the fork server imports once (if this process has not started it yet);
+    ``failed(task, error)``: the row of a task that raised or killed its worker (it may raise instead).
+    """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InputError(f"expected a number of worker processes >= 1, got {workers!r}", field="--workers")
-    queue: deque[RunTask] = deque(tasks)
-    suspects: deque[RunTask] = deque()  # in flight when a worker died: each goes again, alone
+    queue: deque[Any] = deque(tasks)
+    suspects: deque[Any] = deque()  # in flight when a worker died: each goes again, alone
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(list(PRELOAD))
+    ctx.set_forkserver_preload(list(preload))
     while queue or suspects:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
-        inflight: dict[Future, tuple[RunTask, bool]] = {}
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
+        inflight: dict[Future, tuple[Any, bool]] = {}
         broken = False
         try:
             while (queue or suspects or inflight) and not broken:
@@ -96,12 +106,12 @@ def run_local(
                     except BrokenProcessPool:
                         broken = True
                         if alone:
-                            on_row(failed_row(t, "WorkerCrashed: the worker process died during this run"))
+                            on_row(failed(t, "WorkerCrashed: the worker process died during this run"))
                         else:
                             suspects.append(t)
                         continue
                     except Exception as exc:  # e.g. a result that does not pickle
-                        row = failed_row(t, f"{type(exc).__name__}: {exc}")
+                        row = failed(t, f"{type(exc).__name__}: {exc}")
                     on_row(row)
             if broken:
                 suspects.extend(t for t, _ in inflight.values())
@@ -111,6 +121,11 @@ def run_local(
             raise
         finally:
             pool.shutdown(wait=not broken, cancel_futures=True)
+
+
+def _ignore_sigint() -> None:
+    """A worker's initializer: SIGINT is the parent's to handle (module docstring)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _terminate(pool: ProcessPoolExecutor) -> None:
