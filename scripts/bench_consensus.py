@@ -5,12 +5,13 @@ to 8 agents, 0 to 20 tasks, as tests/test_iaca.py draws them) under three networ
 +- 20 ms; 50 ms +- 20 ms with 30 % loss) and reports how often it ends at synchronous IACA's
 allocation, whether every task is held once, the consensus time (sim s) and, loss-free, its ratio
 to the bound (2 N + 4) L_max of docs/distributed.md, and the messages. ``bench_cbca()`` runs
-:func:`mission.distributed.team.run_cbca_over_messages` on the CBCA layouts with 4 and 6 UGVs on
-12 x 12 grids with the lossy network: executed conflicts, instances finished, and the ticks beside
-the centralised :func:`run_cbca`'s makespan. ``bench_large()``: 16 agents on 48 tasks under loss.
+:func:`mission.distributed.team.run_cbca_over_messages` on the CBCA layouts with 4 and 6 UGVs
+(``--cbca-ugvs``) on 12 x 12 grids with the ideal and the lossy network: executed conflicts,
+instances finished (and which did not), wait-for cycles broken, and the ticks beside the
+centralised :func:`run_cbca`'s makespan. ``bench_large()``: 16 agents on 48 tasks under loss.
 
 Run: ``.venv/bin/python -m scripts.bench_consensus [--teams 100] [--only iaca|cbca|large]
-[--out out/bench_consensus.json]``.
+[--cbca-seeds 8] [--cbca-ugvs 4,6] [--out out/bench_consensus.json]``.
 """
 
 from __future__ import annotations
@@ -99,34 +100,44 @@ def bench_iaca(n_teams: int) -> dict:
     return out
 
 
-def bench_cbca(seeds: int) -> dict:
-    """CBCA over messages with 30 % loss and 50 +- 20 ms on the four layouts, 4 and 6 UGVs."""
-    spec = NETWORKS["delay + 30 % loss"]
+def bench_cbca(seeds: int, ugvs: tuple[int, ...] = (4, 6)) -> dict:
+    """CBCA over messages on the four layouts, 4 and 6 UGVs, on the ideal and the lossy network."""
     out = {}
-    for n_agents in (4, 6):
-        conflicts = finished = total = 0
-        ratio = []
-        for layout in ("open", "corridor", "crossing", "swap"):
-            for seed in range(seeds):
-                inst = make_instance(np.random.default_rng(seed), layout=layout, size=12, n_agents=n_agents)
-                paths = [
-                    astar(inst.blocked, s, g).cells for s, g in zip(inst.starts, inst.goals, strict=True)
-                ]
-                res = run_cbca_over_messages(
-                    inst.blocked, paths, danger_radius=3, window=5, spec=spec, seed=seed
-                )
-                ref = run_cbca(inst.blocked, paths, danger_radius=3, window=5)
-                total += 1
-                conflicts += len(executed_conflicts(res.timed_paths))
-                finished += res.finished
-                if res.finished and ref.success and ref.makespan > 0:
-                    ratio.append(res.ticks / ref.makespan)
-        out[f"{n_agents} UGVs"] = {
-            "instances": total,
-            "executed_conflicts": conflicts,
-            "finished": finished,
-            "ticks_over_centralised_makespan": _stats(ratio),
-        }
+    for n_agents in ugvs:
+        for label in ("ideal", "delay + 30 % loss"):
+            spec = NETWORKS[label]
+            conflicts = finished = total = step_outs = 0
+            ratio, stalled = [], []
+            for layout in ("open", "corridor", "crossing", "swap"):
+                for seed in range(seeds):
+                    inst = make_instance(
+                        np.random.default_rng(seed), layout=layout, size=12, n_agents=n_agents
+                    )
+                    paths = [
+                        astar(inst.blocked, s, g).cells for s, g in zip(inst.starts, inst.goals, strict=True)
+                    ]
+                    res = run_cbca_over_messages(
+                        inst.blocked, paths, danger_radius=3, window=5, spec=spec, seed=seed
+                    )
+                    ref = run_cbca(inst.blocked, paths, danger_radius=3, window=5)
+                    total += 1
+                    conflicts += len(executed_conflicts(res.timed_paths))
+                    finished += res.finished
+                    step_outs += res.step_outs
+                    if not res.finished:
+                        stalled.append(f"{layout} {seed}")
+                    if res.finished and ref.success and ref.makespan > 0:
+                        ratio.append(res.ticks / ref.makespan)
+            key = f"{n_agents} UGVs" if label == "delay + 30 % loss" else f"{n_agents} UGVs, ideal"
+            out[key] = {
+                "network": label,
+                "instances": total,
+                "executed_conflicts": conflicts,
+                "finished": finished,
+                "not_finished": stalled,
+                "step_outs": step_outs,
+                "ticks_over_centralised_makespan": _stats(ratio),
+            }
     return out
 
 
@@ -163,12 +174,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--teams", type=int, default=100)
     ap.add_argument("--cbca-seeds", type=int, default=8)
+    ap.add_argument("--cbca-ugvs", default="4,6", help="team sizes of the CBCA part, comma-separated")
     ap.add_argument("--only", choices=["iaca", "cbca", "large"], help="run one part")
     ap.add_argument("--out", default="out/bench_consensus.json")
     args = ap.parse_args(argv)
     parts = {
         "iaca": lambda: bench_iaca(args.teams),
-        "cbca": lambda: bench_cbca(args.cbca_seeds),
+        "cbca": lambda: bench_cbca(args.cbca_seeds, tuple(int(n) for n in args.cbca_ugvs.split(","))),
         "large": bench_large,
     }
     result = {k: f() for k, f in parts.items() if args.only in (None, k)}

@@ -51,3 +51,26 @@ def test_a_dead_ugv_is_a_parked_obstacle_and_the_others_go_round_it():
     dead = res.timed_paths[0]
     assert {c[:2] for c in dead[3:]} == {dead[2][:2]}  # it stopped where it was
     assert res.finished  # the three live ones reached their goals
+
+
+# The instances that stalled before robots broke wait-for cycles (docs/distributed.md, 6 UGVs): the
+# first two on a perfect network as well (crossing seed 4: three robots in the crossing's 2 x 2 centre
+# each waiting for the next one's cell), swap seed 21: a finished robot parked in a one-cell gap.
+STALLED = [("corridor", 6), ("crossing", 4), ("corridor", 1), ("crossing", 2), ("swap", 21)]
+
+
+@pytest.mark.parametrize(("layout", "seed"), STALLED)
+@pytest.mark.parametrize("network", ["ideal", "lossy"])
+def test_the_instances_that_stalled_now_finish_without_a_conflict(layout, seed, network):
+    inst, paths = _instance(layout, seed, n=6)
+    spec = LOSSY if network == "lossy" else None
+    res = run_cbca_over_messages(inst.blocked, paths, danger_radius=3, window=5, spec=spec, seed=seed)
+    assert executed_conflicts(res.timed_paths) == [], (layout, seed, network)
+    assert res.finished, (layout, seed, network)
+    assert [p[-1][:2] for p in res.timed_paths] == list(inst.goals)
+
+
+def test_the_rotation_in_the_crossing_is_broken_by_a_robot_stepping_out():
+    inst, paths = _instance("crossing", 4, n=6)
+    res = run_cbca_over_messages(inst.blocked, paths, danger_radius=3, window=5)
+    assert res.finished and res.step_outs >= 1

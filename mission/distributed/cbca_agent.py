@@ -33,8 +33,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mission.cbca import MIN_RADIUS, PATIENCE, CbcaState, move_conflict
+from mission.cbca import MIN_RADIUS, PATIENCE, move_conflict
 from mission.distributed import keys
+from mission.distributed.cbca_unjam import Picture, breaker, wait_cycle
 from mission.distributed.messages import CbcaShare, Message, NextCellCommand, RobotState
 from mission.distributed.node import Outbox
 from models.errors import InputError
@@ -90,7 +91,7 @@ class CbcaAgent:
         self.repeats = repeats
         self.blocked = np.asarray(blocked, dtype=bool)
         self.danger_radius, self.window = int(danger_radius), int(window)
-        probe = CbcaState(self.blocked, [path], danger_radius=danger_radius, window=window)  # checks the path
+        probe = Picture(self.blocked, [path], danger_radius=danger_radius, window=window)  # checks the path
         self.radius, self.share = probe.radius, probe.share
         self.plan: list[Cell] = list(probe.plans[0])  # own cells from the current one on
         self.todo: list[Cell] = [(int(r), int(c)) for r, c in milestones] if milestones else [self.plan[-1]]
@@ -107,9 +108,11 @@ class CbcaAgent:
         }  # peer -> (tick, cell) last known
         self.dead: set[int] = set()
         self.frozen: int | None = None  # planned ticks left when it first met a peer (CBCA's frozen key)
-        self.promoted = False
-        self.held_for = 0
+        self.level = 0  # aging: 1 + the tick of its last promotion (0: none); later promotions rank higher
+        self.held_for = 0  # ticks in a row it wanted to move and did not (filter or its picture held it)
         self.holds = 0
+        self.step_outs = 0  # wait-for cycles it broke by stepping out
+        self._picture_held = False
         self.history: list[Cell] = [start]  # cell at the start of each tick 0, 1, ...
         self._decided = -1
 
@@ -170,11 +173,14 @@ class CbcaAgent:
     def _intend(self, k: int) -> None:
         """Run CBCA on this agent's picture of the team and take its own next cell as the intention.
 
-        The picture is a fresh :class:`CbcaState` of this agent and the peers that may be within
-        reach, each peer's plan its last shared cell and window. Plans are padded with waits at
+        The picture is a fresh :class:`Picture` (a CbcaState) of this agent and the peers that may be
+        within reach, each peer's plan its last shared cell and window. Plans are padded with waits at
         their end so that CbcaState's priority (longer remaining plan keeps) orders the agents as
-        their announced keys do: every agent then agrees on who yields to whom.
+        their announced keys do: every agent then agrees on who yields to whom. When the last shares
+        show a wait-for cycle through this agent and it is the cycle's breaker
+        (:mod:`mission.distributed.cbca_unjam`), it steps out instead of running CBCA's step.
         """
+        step_out = self._breaks_cycle(k)  # on the tick k - 1 shares and keys: before the key changes
         reach = self.radius + MIN_RADIUS
         near = [
             j
@@ -187,13 +193,15 @@ class CbcaAgent:
             if j not in self.dead
         )
         if not contact:
-            self.frozen, self.promoted, self.held_for = None, False, 0
+            self.frozen, self.level, self.held_for = None, 0, 0
+        elif self.finished:
+            self.frozen, self.level = 0, 0  # nothing left to do: the lowest key, so it makes room
         elif self.frozen is None:
             self.frozen = len(self.plan) - 1
         if contact and self.held_for >= PATIENCE:
-            self.promoted, self.held_for = True, 0
+            self.level, self.held_for = k + 1, 0
         remaining = len(self.plan) - 1
-        self.key = (int(self.promoted), self.frozen if self.frozen is not None else remaining, -self.index)
+        self.key = (self.level, self.frozen if self.frozen is not None else remaining, -self.index)
         members, plans, used = [self.index], [list(self.plan)], {self.plan[0], self.cell}
         keys_: list[tuple[int, ...]] = [self.key]
         for j in near:
@@ -209,7 +217,7 @@ class CbcaAgent:
         span = max(len(p) for p in plans) + 1
         padded = [p + [p[-1]] * (span * (rank[i] + 1) - len(p) + 1) for i, p in enumerate(plans)]
         todo = [list(self.todo) or [self.plan[-1]]] + [[p[-1]] for p in padded[1:]]
-        state = CbcaState(
+        state = Picture(
             self.blocked,
             padded,
             danger_radius=self.danger_radius,
@@ -217,17 +225,47 @@ class CbcaAgent:
             milestones=todo,
             tick=k,
         )
-        nxt = state.step({0: self.cell})
-        after = list(state.plans[0])
+        if step_out is not None and state.step_out(self.cell, range(1, len(members)), step_out):
+            self.step_outs += 1
+            nxt, after = state.plans[0][1], list(state.plans[0][1:])
+            self._picture_held = False
+        else:
+            nxt = state.step({0: self.cell})[0]
+            after = list(state.plans[0])
+            self._picture_held = any(e.kind == "hold" and e.agents == (0,) for e in state.events)
         while len(after) > 1 and after[-1] == after[-2]:
             after.pop()  # the padding
         self.tick = k
-        self.intent = nxt[0] if _cheb(nxt[0], self.cell) <= 1 else self.cell
+        self.intent = nxt if _cheb(nxt, self.cell) <= 1 else self.cell
         if self.intent == self.cell:
             self.plan = after if after[0] == self.cell else [self.cell, *after]
             self._next_plan = (self.plan, self.plan)
         else:
             self._next_plan = (after, [self.cell, *after])
+
+    def _breaks_cycle(self, k: int) -> list[Cell] | None:
+        """The other members' cells when this agent must break a wait-for cycle at tick ``k``, else None.
+
+        From the tick ``k - 1`` shares (only those: a cycle then means none of its members could move,
+        so all still stand where they announced) and this agent's own held intention. The breaker is
+        the member with the lowest announced key that has a free neighbour cell (no robot known there);
+        members holding the same shares pick the same one.
+        """
+        if self.tick != k - 1 or self.intent == self.cell:
+            return None
+        cells, intents, keys_ = {self.index: self.cell}, {self.index: self.intent}, {self.index: self.key}
+        for j, s in self.latest.items():
+            if s.tick == k - 1 and j not in self.dead:
+                cells[j] = (int(s.cell[0]), int(s.cell[1]))
+                intents[j] = (int(s.next_cell[0]), int(s.next_cell[1]))
+                keys_[j] = tuple(s.key)
+        cycle = wait_cycle(self.index, cells, intents)
+        if cycle is None:
+            return None
+        occupied = {self.cell} | {last for _seen, last in self.known.values()}
+        if breaker(cycle, keys_, cells, self.blocked, occupied) != self.index:
+            return None
+        return [cells[m] for m in cycle if m != self.index]
 
     def _share(self, now: float) -> tuple[str, CbcaShare]:
         window = (
@@ -276,7 +314,8 @@ class CbcaAgent:
         nxt = self.intent if move else self.cell
         if not move and self.intent != self.cell:
             self.holds += 1
-            self.held_for += 1
+        if (not move and self.intent != self.cell) or self._picture_held:
+            self.held_for += 1  # aging counts the filter's holds and its picture's safety-net holds
         else:
             self.held_for = 0
         self.cell = nxt

@@ -151,13 +151,15 @@ class CbcaMessagesResult:
 
     ``timed_paths``: (row, col, tick) per agent, one entry per tick from 0; ``finished``: every
     live agent visited its milestones and stands on its last cell, after ``ticks``; ``holds``:
-    moves the safety filter refused; ``traffic``: messages sent, received, lost.
+    moves the safety filter refused; ``step_outs``: wait-for cycles broken by a robot stepping out
+    (mission.distributed.cbca_unjam); ``traffic``: messages sent, received, lost.
     """
 
     timed_paths: tuple[tuple[tuple[int, int, int], ...], ...]
     finished: bool
     ticks: int
     holds: int
+    step_outs: int
     traffic: Traffic
 
 
@@ -219,5 +221,6 @@ def run_cbca_over_messages(
         finished=all(b.finished for b in live),
         ticks=ticks,
         holds=sum(b.holds for b in brains),
+        step_outs=sum(b.step_outs for b in brains),
         traffic=team.traffic(),
     )
