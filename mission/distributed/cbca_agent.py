@@ -6,25 +6,38 @@ picture. Here each UGV holds its own ``CbcaState`` (the team as it last heard of
 
 1. **Intend** (start of the tick). The agent puts each peer's latest share (its cell and intended
    move) into its own state, runs :meth:`CbcaState.step` with its own cell (windowed A* repairs,
-   priorities, holds, aging: CBCA's rules, from mission.cbca), and takes its own next cell as its
+   priorities, holds: CBCA's rules, from mission.cbca), and takes its own next cell as its
    *intention*.
 2. **Share.** It publishes ``CbcaShare(tick=k, cell, next_cell=intention, key, window)``, and
    repeats it ``repeats`` times early in the tick (against loss). ``key`` is its priority for
-   this tick: (promoted after :data:`mission.cbca.PATIENCE` held ticks, planned ticks left,
-   -index); the larger keeps its move.
+   this tick: (aging level, planned ticks left frozen at first contact, -index); the larger keeps
+   its move. The aging level is 1 + the tick at which it was last promoted (after
+   :data:`mission.cbca.PATIENCE` ticks in a row in which it wanted to move and did not: the filter
+   refused or its picture's safety net held it), so a later promotion ranks above an earlier one,
+   as CBCA's "above every frozen key"; a robot that has finished its route has key (0, 0, -index).
 3. **Decide** (at ``decide_frac`` of the tick). It moves to its intention only if, for every peer
    that might be within :data:`mission.cbca.MIN_RADIUS` cells now (its last known cell, widened
    by one cell per tick since), it holds that peer's tick-``k`` share, the intention is not the
    peer's current cell, and where the two intended moves conflict (vertex, swap, cross:
    :func:`move_conflict`) its key is the larger. Otherwise it holds its cell.
 
+Liveness: a robot never enters an occupied cell, so robots each intending the next one's cell (a
+wait-for cycle, e.g. a rotation in a crossing) would hold for good. At the intend step an agent
+that held on its tick ``k - 1`` intention looks for such a cycle through itself in the tick
+``k - 1`` shares (:mod:`mission.distributed.cbca_unjam`); the member with the lowest announced key
+that has a free neighbour cell steps out (CBCA's windowed A* repair, forced off its cell, around
+the others' shared cells and the cycle's cells) and announces that instead; the next member then
+enters the cell it left, and so on round the cycle.
+
 Why no two UGVs ever share a cell (or swap, or cross): two robots that could collide in tick
 ``k`` are within ``MIN_RADIUS`` cells, so each checks the other; a robot never enters a cell
 occupied at the tick's start, so a mover never hits a holder; two movers both hold each other's
 share of this tick and compare the same two keys, so at most one moves into a conflict. Lost or
-late shares only make robots hold (slower, never unsafe). A peer whose liveliness token went is
-a parked obstacle at its last known cells. The robot must carry out its decision within the
-tick (a grid-level assumption; the physics world brakes a robot whose agent died).
+late shares only make robots hold (slower, never unsafe). The liveness rules change only what an
+agent intends and announces (and its key), never the decision rule, so the argument stands. A
+peer whose liveliness token went is a parked obstacle at its last known cells. The robot must
+carry out its decision within the tick (a grid-level assumption; the physics world brakes a
+robot whose agent died).
 """
 
 from __future__ import annotations
