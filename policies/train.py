@@ -49,6 +49,7 @@ import numpy as np
 from mission.names import learned_controllers
 from models.errors import InputError
 from policies.env import OBSERVATIONS, NavConfig, TerrainNavEnv
+from policies.plots import plot_curves as _plot_curves
 from policies.tiles import tau_model_id
 
 #: The learners (the learned controllers of :data:`mission.names.CONTROLLERS`).
@@ -315,34 +316,16 @@ def _validation(out: Path, mon: dict[str, np.ndarray]) -> list[tuple[str, np.nda
 
 
 def plot_curves(mon: dict[str, np.ndarray], path: Path, title: str) -> Path:
-    """``curves.png``: return, steps and success per training episode with running means.
+    """``curves.png`` of the run whose monitor is ``mon`` (policies.plots.plot_curves draws it).
 
     The success panel adds the periodic validations (when the run has them) at the episode count
     reached when each ran.
     """
-    from matplotlib.figure import Figure
-
-    ep = np.arange(1, mon["r"].size + 1)
     w = CONVERGENCE_WINDOW
-    fig = Figure(figsize=(7, 8))
-    axes = fig.subplots(3, 1, sharex=True)
-    for ax, key, label in ((axes[0], "r", "episode reward"), (axes[1], "l", "steps per episode")):
-        ax.plot(ep, mon[key], lw=0.5, alpha=0.4, label="episode")
-        ax.plot(ep, running_mean(mon[key], w), lw=1.5, label=f"mean of last {w}")
-        ax.set_ylabel(label)
-        ax.legend(loc="best", fontsize=8)
-    axes[2].plot(ep, running_mean(mon["is_success"], w), lw=1.5, color="C2", label=f"training, last {w}")
-    for k, (label, vx, vy) in enumerate(_validation(path.parent, mon)):
-        axes[2].plot(vx, vy, marker="o", ms=3, lw=0.8, color=f"C{3 + k}", label=label)
-    axes[2].legend(loc="lower right", fontsize=8)
-    axes[2].axhline(CONVERGENCE_SUCCESS, color="grey", ls="--", lw=0.8)
-    axes[2].set_ylabel("success rate")
-    axes[2].set_ylim(0, 1.02)
-    axes[2].set_xlabel("episode")
-    axes[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path
+    means = {k: running_mean(mon[k], w) for k in ("r", "l", "is_success")}
+    return _plot_curves(
+        mon, means, _validation(path.parent, mon), path, title, window=w, success_line=CONVERGENCE_SUCCESS
+    )
 
 
 # ------------------------------------------------------------------------------------------------------

@@ -11,8 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
+from sim.plots import plot_run_map
 from sim.run_common import round_or_none
 from sim.run_loop import terrain_entry
 
@@ -112,39 +111,12 @@ def mission_summary(
 
 
 def draw_map(fig: Any, plan: Any, task: MissionTask, trails: dict, out: Path) -> None:
-    """map.png: the plan figure with the executed trails (white-edged) and done tasks on top."""
+    """map.png: the plan figure with the executed trails and done tasks on top (sim.plots draws it)."""
     from mission.plot import agent_colours
 
-    ax = fig.axes[0]
-    colours = agent_colours(plan)
-    for n, pts in trails.items():
-        if len(pts) >= 2:
-            xy = np.array(pts)[:, :2]
-            ax.plot(xy[:, 0], xy[:, 1], color="white", lw=3.6, alpha=0.9, zorder=6)
-            ax.plot(xy[:, 0], xy[:, 1], color=colours[n], lw=1.8, zorder=7)
-            ax.plot(*xy[-1], marker="o", ms=6, mfc=colours[n], mec="black", zorder=8)
-        st = task.agents[n]
-        if st.failed:
-            ax.plot(*np.array(pts[-1][:2]), marker="x", ms=12, mew=3, color="black", zorder=9)
-    for name in task.done_at:
-        x, y = task.tasks[name].position
-        ax.plot(x, y, marker="o", ms=14, mfc="none", mec="#00c000", mew=2.0, zorder=9)
-    from matplotlib.lines import Line2D
-
-    old = ax.get_legend()
-    handles = list(old.legend_handles) if old is not None else []
-    labels = [t.get_text() for t in old.get_texts()] if old is not None else []
-    handles += [
-        Line2D([], [], color="grey", lw=1.8),
-        Line2D([], [], ls="none", marker="o", ms=10, mfc="none", mec="#00c000", mew=2.0),
-        Line2D([], [], ls="none", marker="x", ms=9, mew=2.5, color="black"),
-    ]
-    labels += ["executed trail", "task done", "agent failed"]
-    ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
-    done = len(task.done_at)
-    lines = [f"executed: {done}/{len(task.tasks)} tasks done", f"end: {task.stop_reason}"]
-    lines += [f"re-auctions: {len(task.reauctions)}", f"CBCA repairs: {task.cbca_totals['replans']}"]
-    lines += [f"{n} failed: {st.failure}" for n, st in task.agents.items() if st.failed]
-    ax.text(1.02, 0.0, "\n".join(lines), transform=ax.transAxes, va="bottom", ha="left", fontsize=8)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
+    failed = {n for n in trails if task.agents[n].failed}
+    done_xy = [task.tasks[name].position for name in task.done_at]
+    notes = [f"executed: {len(task.done_at)}/{len(task.tasks)} tasks done", f"end: {task.stop_reason}"]
+    notes += [f"re-auctions: {len(task.reauctions)}", f"CBCA repairs: {task.cbca_totals['replans']}"]
+    notes += [f"{n} failed: {st.failure}" for n, st in task.agents.items() if st.failed]
+    plot_run_map(fig, agent_colours(plan), trails, failed, done_xy, notes, out)
