@@ -137,11 +137,11 @@ def _search(blocked, cost, weighted, width, start, goal, hmul):
 @numba.njit(cache=True)
 def _trace(parent, goal, width):
     """Flat padded indices from start to goal, and the geometric octile length."""
-    count = 1
+    count = 0
     cur = goal
-    while parent[cur] >= 0:
-        cur = parent[cur]
+    while cur >= 0:  # the start's parent is -1
         count += 1
+        cur = parent[cur]
     out = np.empty(count, dtype=np.int64)
     cur = goal
     for k in range(count - 1, -1, -1):

@@ -477,14 +477,21 @@ class MissionTask(PolicyDriving, LiveCbca, SituationAssessment):
         self._assess(world)
 
     def _check_end(self, t: float) -> None:
+        left = self._tasks_left(t)
+        if left and not any(n in self._held_tasks() for n in left):
+            self.stop_reason = "unassignable"
+            self.mission_time_s = t
+
+    def _tasks_left(self, t: float) -> list[str]:
+        """The tasks not done yet (none once the mission has ended); none left ends it as completed."""
         if self.stop_reason is not None:
-            return
+            return []
         left = [n for n in self.tasks if n not in self.done_at]
         if not left:
             self.stop_reason = "completed"
             self.mission_time_s = max(self.done_at.values(), default=t)
-            return
-        held = {n for st in self.agents.values() if not st.failed for n in st.bundle}
-        if not any(n in held for n in left):
-            self.stop_reason = "unassignable"
-            self.mission_time_s = t
+        return left
+
+    def _held_tasks(self) -> set[str]:
+        """The tasks in the bundles of the agents that have not failed."""
+        return {n for st in self.agents.values() if not st.failed for n in st.bundle}

@@ -461,14 +461,10 @@ class WorldParticipant(MissionTask):
         self._emit(t, "failure", {"agent": name, "reason": why, "tasks_returned": left})
 
     def _check_end(self, t: float) -> None:
-        if self.stop_reason is not None:
-            return
-        left = [n for n in self.tasks if n not in self.done_at]
+        left = self._tasks_left(t)
         if not left:
-            self.stop_reason = "completed"
-            self.mission_time_s = max(self.done_at.values(), default=t)
             return
-        held = {n for st in self.agents.values() if not st.failed for n in st.bundle}
+        held = self._held_tasks()
         live = [n for n, st in self.agents.items() if not st.failed]
         if live and any(n in held for n in left):
             self._orphan_since = None
