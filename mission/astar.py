@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from mission.grid_search_core import SQRT2, octile_length, push, sift_down
+from mission.grid_search_core import SQRT2, octile_length, pop_fresh, push
 from mission.jps import jps, trace_jumps
 from models.errors import PlanningError
 
@@ -92,19 +92,10 @@ def _search(blocked, cost, weighted, width, start, goal, hmul):
         dr = abs(start // width - gr)
         dc = abs(start % width - gc)
         h0 = hmul * (max(dr, dc) + k2 * min(dr, dc))
-    heap[0, 0] = h0
-    heap[0, 1] = 0.0
-    heap[0, 2] = start
-    size = 1
-    while size > 0:
-        cur = int(heap[0, 2])
-        gcur = heap[0, 1]
-        size -= 1
-        if size > 0:  # pop: sift the last entry down from the root
-            sift_down(heap, size)
-        if gcur > g[cur]:
-            continue  # stale: a better entry of this node was popped before
-        if cur == goal:
+    heap, size = push(heap, 0, h0, 0.0, start)
+    while True:
+        cur, gcur, size = pop_fresh(heap, size, g)
+        if cur < 0 or cur == goal:
             break
         cr = cur // width
         cc = cur - cr * width

@@ -87,6 +87,20 @@ def point_free(blocked: np.ndarray, cell_size: float, x: float, y: float) -> boo
     return not blocked[r, c]
 
 
+@numba.njit(cache=True, inline="always")
+def _dda_axis(f0: float, d: float, cell: int) -> tuple[int, float, float]:
+    """One axis of the grid traversal from ``f0`` (cells) along ``d`` (cells per unit parameter).
+
+    Returns (step sign, parameter per cell, parameter of the first cell boundary); inf for both when
+    the segment does not move along this axis.
+    """
+    if d > 0:
+        return 1, 1.0 / d, (cell + 1 - f0) / d
+    if d < 0:
+        return -1, -1.0 / d, (f0 - cell) / -d
+    return 0, math.inf, math.inf
+
+
 @numba.njit(cache=True)
 def segment_free(blocked: np.ndarray, cell_size: float, x0: float, y0: float, x1: float, y1: float) -> bool:
     """True when the straight segment (x0, y0)-(x1, y1) metres only crosses free cells.
@@ -105,19 +119,8 @@ def segment_free(blocked: np.ndarray, cell_size: float, x0: float, y0: float, x1
     ce = min(math.floor(fx1), cols - 1)
     re = min(math.floor(fy1), rows - 1)
     dx, dy = fx1 - fx0, fy1 - fy0
-    inf = math.inf
-    if dx > 0:
-        sc, tdx, tmx = 1, 1.0 / dx, (c + 1 - fx0) / dx
-    elif dx < 0:
-        sc, tdx, tmx = -1, -1.0 / dx, (fx0 - c) / -dx
-    else:
-        sc, tdx, tmx = 0, inf, inf
-    if dy > 0:
-        sr, tdy, tmy = 1, 1.0 / dy, (r + 1 - fy0) / dy
-    elif dy < 0:
-        sr, tdy, tmy = -1, -1.0 / dy, (fy0 - r) / -dy
-    else:
-        sr, tdy, tmy = 0, inf, inf
+    sc, tdx, tmx = _dda_axis(fx0, dx, c)
+    sr, tdy, tmy = _dda_axis(fy0, dy, r)
     budget = abs(ce - c) + abs(re - r)
     while budget > 0 and (r != re or c != ce):
         if tmx < tmy:
@@ -335,25 +338,17 @@ def check_placements(scenario, grid: Grid) -> None:
     ``ugv`` or ``any`` (a UGV may win it). UAV starts and ``uav`` tasks may lie over obstacles: a
     UAV flies.
     """
+
+    def free_or_fail(field: str, xy, where: str, expected: str) -> None:
+        rc = grid.cell_of(*xy)
+        if grid.blocked[rc]:
+            raise scenario_error(scenario, field, f"{where} blocked cell {list(rc)}; expected {expected}")
+
     for a in scenario.agents:
-        if a.kind != "ugv":
-            continue
-        rc = grid.cell_of(*a.start)
-        if grid.blocked[rc]:
-            raise scenario_error(
-                scenario,
-                f"agents[{a.id}].start",
-                f"UGV {a.name!r} starts at {list(a.start)} m, inside blocked cell "
-                f"{list(rc)}; expected a free cell",
-            )
+        if a.kind == "ugv":
+            where = f"UGV {a.name!r} starts at {list(a.start)} m, inside"
+            free_or_fail(f"agents[{a.id}].start", a.start, where, "a free cell")
     for t in scenario.tasks:
-        if t.kind == "uav":
-            continue
-        rc = grid.cell_of(*t.position)
-        if grid.blocked[rc]:
-            raise scenario_error(
-                scenario,
-                f"tasks[{t.id}].position",
-                f"{t.kind} task {t.name!r} at {list(t.position)} m is inside blocked cell "
-                f"{list(rc)}; expected a free cell a UGV can reach",
-            )
+        if t.kind != "uav":
+            where = f"{t.kind} task {t.name!r} at {list(t.position)} m is inside"
+            free_or_fail(f"tasks[{t.id}].position", t.position, where, "a free cell a UGV can reach")

@@ -86,6 +86,23 @@ def push(heap, size, f, g, i):
     return heap, size + 1
 
 
+@numba.njit(cache=True, inline="always")
+def pop_fresh(heap, size, g):
+    """Pop until an entry is not stale (its g still the node's best in ``g``).
+
+    Returns (node, its g, new size); node -1 when the heap ran empty.
+    """
+    while size > 0:
+        cur = int(heap[0, 2])
+        gcur = heap[0, 1]
+        size -= 1
+        if size > 0:  # pop: sift the last entry down from the root
+            sift_down(heap, size)
+        if not gcur > g[cur]:  # a stale entry: a better one of this node was popped before
+            return cur, gcur, size
+    return -1, 0.0, size
+
+
 @numba.njit(cache=True)
 def octile_length(cells, width):
     """Length in cells of a path of flat padded indices, one 8-connected move apart (diagonal sqrt 2)."""

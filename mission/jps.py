@@ -10,7 +10,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from mission.grid_search_core import SQRT2, octile_length, push, sift_down
+from mission.grid_search_core import SQRT2, octile_length, pop_fresh, push
 
 
 @numba.njit(cache=True, inline="always")
@@ -48,6 +48,35 @@ def _jump_diagonal(blocked, n, ox, oy, width, goal):
         n += ox + oy
 
 
+@numba.njit(cache=True, inline="always")
+def _add(cand_r, cand_c, m, dr, dc, ok):
+    """Append the direction (dr, dc) to the ``m`` candidates when ``ok``; returns the new count."""
+    if ok:
+        cand_r[m] = dr
+        cand_c[m] = dc
+        return m + 1
+    return m
+
+
+@numba.njit(cache=True, inline="always")
+def _straight_successors(blocked, width, cur, dr, dc, cand_r, cand_c, m):
+    """Successors of ``cur`` reached by the straight move (dr, dc), appended to the ``m`` candidates.
+
+    The cell ahead, then the diagonals past a free side (only when ahead is free: no corner cutting),
+    then the two sides; returns the new count.
+    """
+    sr = 1 if dr == 0 else 0  # the side axis: rows for a move along a row, columns otherwise
+    sc = 1 - sr
+    nxt = not blocked[cur + dr * width + dc]
+    pos = not blocked[cur + sr * width + sc]
+    neg = not blocked[cur - sr * width - sc]
+    m = _add(cand_r, cand_c, m, dr, dc, nxt)
+    m = _add(cand_r, cand_c, m, dr + sr, dc + sc, nxt and pos)
+    m = _add(cand_r, cand_c, m, dr - sr, dc - sc, nxt and neg)
+    m = _add(cand_r, cand_c, m, sr, sc, pos)
+    return _add(cand_r, cand_c, m, -sr, -sc, neg)
+
+
 @numba.njit(cache=True)
 def jps(blocked, width, start, goal):
     """Jump point search (Harabor & Grastien 2011) for unit-cost grids without corner cutting.
@@ -67,22 +96,13 @@ def jps(blocked, width, start, goal):
     g[start] = 0.0
     dr0 = abs(start // width - gr)
     dc0 = abs(start % width - gc)
-    heap[0, 0] = max(dr0, dc0) + k2 * min(dr0, dc0)
-    heap[0, 1] = 0.0
-    heap[0, 2] = start
-    size = 1
-    while size > 0:
-        cur = int(heap[0, 2])
-        gcur = heap[0, 1]
-        size -= 1
-        if size > 0:
-            sift_down(heap, size)
-        if gcur > g[cur]:
-            continue
-        if cur == goal:
+    heap, size = push(heap, 0, max(dr0, dc0) + k2 * min(dr0, dc0), 0.0, start)
+    while True:
+        cur, gcur, size = pop_fresh(heap, size, g)
+        if cur < 0 or cur == goal:
             break
         cr = cur // width
-        cc = cur - cr * width
+        cc = cur % width
         # candidate directions (d_row, d_col), pruned by the direction we arrived from
         m = 0
         par = parent[cur]
@@ -106,66 +126,11 @@ def jps(blocked, width, start, goal):
             if dr != 0 and dc != 0:
                 free_r = not blocked[cur + dr * width]
                 free_c = not blocked[cur + dc]
-                if free_r:
-                    cand_r[m] = dr
-                    cand_c[m] = 0
-                    m += 1
-                if free_c:
-                    cand_r[m] = 0
-                    cand_c[m] = dc
-                    m += 1
-                if free_r and free_c:
-                    cand_r[m] = dr
-                    cand_c[m] = dc
-                    m += 1
-            elif dc != 0:
-                nxt = not blocked[cur + dc]
-                up = not blocked[cur + width]
-                down = not blocked[cur - width]
-                if nxt:
-                    cand_r[m] = 0
-                    cand_c[m] = dc
-                    m += 1
-                    if up:
-                        cand_r[m] = 1
-                        cand_c[m] = dc
-                        m += 1
-                    if down:
-                        cand_r[m] = -1
-                        cand_c[m] = dc
-                        m += 1
-                if up:
-                    cand_r[m] = 1
-                    cand_c[m] = 0
-                    m += 1
-                if down:
-                    cand_r[m] = -1
-                    cand_c[m] = 0
-                    m += 1
+                m = _add(cand_r, cand_c, m, dr, 0, free_r)
+                m = _add(cand_r, cand_c, m, 0, dc, free_c)
+                m = _add(cand_r, cand_c, m, dr, dc, free_r and free_c)
             else:
-                nxt = not blocked[cur + dr * width]
-                right = not blocked[cur + 1]
-                left = not blocked[cur - 1]
-                if nxt:
-                    cand_r[m] = dr
-                    cand_c[m] = 0
-                    m += 1
-                    if right:
-                        cand_r[m] = dr
-                        cand_c[m] = 1
-                        m += 1
-                    if left:
-                        cand_r[m] = dr
-                        cand_c[m] = -1
-                        m += 1
-                if right:
-                    cand_r[m] = 0
-                    cand_c[m] = 1
-                    m += 1
-                if left:
-                    cand_r[m] = 0
-                    cand_c[m] = -1
-                    m += 1
+                m = _straight_successors(blocked, width, cur, dr, dc, cand_r, cand_c, m)
         for k in range(m):
             dr = cand_r[k]
             dc = cand_c[k]

@@ -117,13 +117,7 @@ def parse_map_text(text: str, *, source: str = "<map>") -> MovingAIMap:
 def load_map(path: str | Path) -> MovingAIMap:
     """Read a ``.map`` file; any problem raises :class:`ScenarioError` naming the file (and line)."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="ascii")
-    except FileNotFoundError:
-        raise _fail(str(p), "MovingAI map file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise _fail(str(p), f"cannot read MovingAI map ({exc})") from None
-    m = parse_map_text(text, source=str(p))
+    m = parse_map_text(_read(p, "ascii", "map"), source=str(p))
     return MovingAIMap(m.blocked, p.name, p)
 
 
@@ -166,13 +160,17 @@ def parse_scen_text(text: str, *, source: str = "<scen>") -> tuple[ScenRow, ...]
 def load_scen(path: str | Path) -> tuple[ScenRow, ...]:
     """Read a ``.scen`` file; any problem raises :class:`ScenarioError` naming the file and line."""
     p = Path(path)
+    return parse_scen_text(_read(p, "utf-8", "scenario"), source=str(p))
+
+
+def _read(p: Path, encoding: str, what: str) -> str:
+    """The text of the MovingAI ``what`` (map, scenario) file ``p``; ScenarioError naming it if unreadable."""
     try:
-        text = p.read_text(encoding="utf-8")
+        return p.read_text(encoding=encoding)
     except FileNotFoundError:
-        raise _fail(str(p), "MovingAI scenario file not found") from None
+        raise _fail(str(p), f"MovingAI {what} file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise _fail(str(p), f"cannot read MovingAI scenario ({exc})") from None
-    return parse_scen_text(text, source=str(p))
+        raise _fail(str(p), f"cannot read MovingAI {what} ({exc})") from None
 
 
 def write_map_text(blocked: np.ndarray) -> str:

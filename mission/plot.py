@@ -53,6 +53,13 @@ def _hillshade(height: np.ndarray, cell_size: float) -> np.ndarray:
     return ls.hillshade(height[::-1], vert_exag=2.0, dx=cell_size, dy=cell_size)[::-1]
 
 
+def _mark(ax, xy, label: str, offset: tuple[int, int], text: dict, **scatter) -> None:
+    """One point at ``xy`` (metres; ``scatter``: its style) and its boxed ``label`` ``offset`` points away."""
+    ax.scatter([xy[0]], [xy[1]], **scatter)
+    box = {"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7}
+    ax.annotate(label, xy, textcoords="offset points", xytext=offset, zorder=6, bbox=box, **text)
+
+
 def plot_plan(plan: Plan, out: str | Path, *, dpi: int = 130) -> Path:
     """Draw ``plan`` to the PNG file ``out`` and return its path."""
     out = Path(out)
@@ -112,9 +119,12 @@ def plan_figure(plan: Plan, *, dpi: int = 130) -> Figure:
             )
     for t in sc.tasks:
         colour = colours.get(owner.get(t.name, ""), "0.45")
-        ax.scatter(
-            [t.position[0]],
-            [t.position[1]],
+        _mark(
+            ax,
+            t.position,
+            t.name,
+            (6, 5),
+            {"fontsize": 7, "color": "black"},
             marker=TASK_MARKERS[t.kind],
             s=110,
             facecolors="white",
@@ -122,37 +132,19 @@ def plan_figure(plan: Plan, *, dpi: int = 130) -> Figure:
             linewidths=2.0,
             zorder=4,
         )
-        ax.annotate(
-            t.name,
-            t.position,
-            textcoords="offset points",
-            xytext=(6, 5),
-            fontsize=7,
-            color="black",
-            zorder=6,
-            bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7},
-        )
     for a in sc.agents:
-        ax.scatter(
-            [a.start[0]],
-            [a.start[1]],
+        _mark(
+            ax,
+            a.start,
+            a.name,
+            (6, -11),
+            {"fontsize": 8, "fontweight": "bold", "color": colours[a.name]},
             marker=AGENT_MARKERS[a.kind],
             s=130,
             color=colours[a.name],
             edgecolors="black",
             linewidths=0.8,
             zorder=5,
-        )
-        ax.annotate(
-            a.name,
-            a.start,
-            textcoords="offset points",
-            xytext=(6, -11),
-            fontsize=8,
-            fontweight="bold",
-            color=colours[a.name],
-            zorder=6,
-            bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7},
         )
 
     legend = [

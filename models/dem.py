@@ -24,7 +24,7 @@ from models.dem_holes import (
 from models.dem_numpy import read_npy, read_npz
 from models.dem_read import NativeGrid, positive_m, read_envi, read_geotiff
 from models.dem_resample import crop_offset_m, sample_terrain
-from models.errors import TerrainError
+from models.errors import TerrainError, checked_suffix
 from models.sources import DEM_SUFFIXES
 from models.terrain import Terrain, flat, procedural
 
@@ -44,12 +44,7 @@ def read_native(path: str | Path, *, native_cell_m: float | None = None) -> Nati
     ``native_cell_m`` is the cell size of a bare array (.npy, .npz without geometry); 1 m if None.
     """
     p = Path(path)
-    suffix = p.suffix.lower()
-    if suffix not in DEM_SUFFIXES:
-        raise TerrainError(
-            f"unsupported DEM suffix {p.suffix!r}; expected one of {list(DEM_SUFFIXES)}",
-            path=str(p),
-        )
+    suffix = checked_suffix(p, DEM_SUFFIXES, "DEM", TerrainError)
     if not p.is_file():
         raise TerrainError("DEM file not found" if not p.exists() else "DEM path is not a file", path=str(p))
     if suffix in (".tif", ".tiff"):

@@ -54,3 +54,14 @@ class PhysicsError(RunError):
 
 class PlanningError(RunError):
     """A planner found no path or an allocation could not be made."""
+
+
+def checked_suffix(path, allowed, what: str, error: type[InputError] = InputError) -> str:
+    """The lower-case suffix of ``path`` (a Path); raises ``error`` naming it unless in ``allowed``."""
+    suffix = path.suffix.lower()
+    if suffix not in allowed:
+        raise error(
+            f"unsupported {what} suffix {path.suffix!r}; expected one of {list(allowed)}",
+            path=str(path),
+        )
+    return suffix

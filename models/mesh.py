@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from models.errors import InputError
+from models.errors import InputError, checked_suffix
 from models.terrain import Terrain
 
 MESH_SUFFIXES = (".ply", ".stl", ".obj")
@@ -94,12 +94,7 @@ def triangle_soup(terrain: Terrain, *, stride: int = 1) -> np.ndarray:
 def export(terrain: Terrain, path: str | Path, *, stride: int = 1) -> Path:
     """Write the terrain mesh to ``path`` (.ply, .stl or .obj by suffix); return the path."""
     p = Path(path)
-    suffix = p.suffix.lower()
-    if suffix not in MESH_SUFFIXES:
-        raise InputError(
-            f"unsupported mesh suffix {p.suffix!r}; expected one of {list(MESH_SUFFIXES)}",
-            path=str(p),
-        )
+    suffix = checked_suffix(p, MESH_SUFFIXES, "mesh", InputError)
     mesh = terrain_mesh(terrain, stride=stride)
     try:
         p.parent.mkdir(parents=True, exist_ok=True)

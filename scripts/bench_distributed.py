@@ -70,26 +70,14 @@ def team_scenario(
         "stuck_timeout_s = 20.0",
     ]
     blocked_cols = {size // 3, size // 3 + 1, 2 * size // 3, 2 * size // 3 + 1}
-    for k in range(n_ugv):
-        x = 2.5 + k * (size - 5) / max(1, n_ugv - 1)
-        lines += [
-            "[[agents]]",
-            f'name = "ugv{k + 1}"',
-            'kind = "ugv"',
-            f"start = [{x:.1f}, 1.5]",
-            "speed = 1.5",
-        ]
-    for k in range(n_uav):
-        x = 2.5 + k * (size - 5) / max(1, n_uav - 1)
-        lines += [
-            "[[agents]]",
-            f'name = "uav{k + 1}"',
-            'kind = "uav"',
-            f"start = [{x:.1f}, {size - 1.5}]",
-            "speed = 3.0",
-            "altitude = 6.0",
-            "bundle_limit = 4",
-        ]
+    for kind, n, y, extra in (
+        ("ugv", n_ugv, 1.5, ["speed = 1.5"]),
+        ("uav", n_uav, size - 1.5, ["speed = 3.0", "altitude = 6.0", "bundle_limit = 4"]),
+    ):
+        for k in range(n):  # spread along x, UGVs on the south edge, UAVs on the north
+            x = 2.5 + k * (size - 5) / max(1, n - 1)
+            lines += ["[[agents]]", f'name = "{kind}{k + 1}"', f'kind = "{kind}"', f"start = [{x:.1f}, {y}]"]
+            lines += extra
     for j in range(n_tasks):
         while True:
             c, r = (int(v) for v in rng.integers(4, size - 4, 2))

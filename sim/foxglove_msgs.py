@@ -142,3 +142,17 @@ def color_msg(rgb: Sequence[float], a: float) -> Any:
 
     r, g, b = (float(c) for c in rgb[:3])
     return Color(r=r, g=g, b=b, a=float(a))
+
+
+def label_msg(xyz: Vector, font_size: float, rgb: Sequence[float], text: str) -> Any:
+    """A foxglove TextPrimitive: an opaque billboard label at ``xyz`` (metres, in its entity's frame)."""
+    from foxglove.messages import Pose, TextPrimitive
+
+    return TextPrimitive(
+        pose=Pose(position=vec3(xyz), orientation=quat((1, 0, 0, 0))),
+        billboard=True,
+        font_size=font_size,
+        scale_invariant=True,
+        color=color_msg(rgb, 1.0),
+        text=text,
+    )

@@ -95,24 +95,48 @@ def _clamp(v, lo, hi):
 
 
 @njit(cache=True)
+def _dda_start(o, d, t, lo, h, first, last):
+    """DDA entry along one axis just past ray parameter ``t`` (``lo``: axis origin, ``h``: cell, m).
+
+    Returns (cell index clamped to first..last, step, t of the next boundary, t per cell).
+    """
+    idx = _clamp(math.floor((o + d * (t + 1e-9) - lo) / h), first, last)
+    step, t_next, t_cell = _axis_setup(o, d, lo, h, idx)
+    return idx, step, t_next, t_cell
+
+
+@njit(cache=True)
+def _advance(i, j, si, sj, ti, tj, di, dj):
+    """One DDA step across the nearer cell boundary (a column step only when strictly nearer).
+
+    ``i, j``: the cell; ``si, sj``: steps; ``ti, tj``: t of the next row and column boundary;
+    ``di, dj``: t per cell. Returns (i, j, t at the boundary crossed, ti, tj).
+    """
+    if tj < ti:
+        return i, j + sj, tj, ti, tj + dj
+    return i + si, j, ti, ti + di, tj
+
+
+@njit(cache=True)
+def _z_low(oz, dz, ta, tb):
+    """The lower of the ray's heights (m) at parameters ``ta`` and ``tb``."""
+    za = oz + dz * ta
+    zb = oz + dz * tb
+    return za if za < zb else zb
+
+
+@njit(cache=True)
 def _march_block(z, ncol, r0, r1, c0, c1, x0, y0, hx, hy, ox, oy, oz, dx, dy, dz, ta, tb):
     """Walk the squares of rows r0..r1-1, cols c0..c1-1 from ray parameter ta to tb.
 
     Returns (t, square index) of the first hit, or (inf, -1). Squares with a NaN corner (no geom) are empty.
     """
-    tm = ta + 1e-9
-    px = ox + dx * tm
-    py = oy + dy * tm
-    j = _clamp(math.floor((px - x0) / hx), c0, c1 - 1)
-    i = _clamp(math.floor((py - y0) / hy), r0, r1 - 1)
-    sx, tmx, tdx = _axis_setup(ox, dx, x0, hx, j)
-    sy, tmy, tdy = _axis_setup(oy, dy, y0, hy, i)
+    j, sx, tmx, tdx = _dda_start(ox, dx, ta, x0, hx, c0, c1 - 1)
+    i, sy, tmy, tdy = _dda_start(oy, dy, ta, y0, hy, r0, r1 - 1)
     t = ta
     while True:
         tn = min(tmx, tmy, tb)
-        za = oz + dz * t
-        zb = oz + dz * tn
-        zlow = za if za < zb else zb
+        zlow = _z_low(oz, dz, t, tn)
         zmax = max(
             max(z[i * ncol + j], z[i * ncol + j + 1]),
             max(z[(i + 1) * ncol + j], z[(i + 1) * ncol + j + 1]),
@@ -123,18 +147,9 @@ def _march_block(z, ncol, r0, r1, c0, c1, x0, y0, hx, hy, ox, oy, oz, dx, dy, dz
                 return th, i * ncol + j
         if tn >= tb:
             return math.inf, -1
-        if tmx < tmy:
-            j += sx
-            t = tmx
-            tmx += tdx
-            if j < c0 or j >= c1:
-                return math.inf, -1
-        else:
-            i += sy
-            t = tmy
-            tmy += tdy
-            if i < r0 or i >= r1:
-                return math.inf, -1
+        i, j, t, tmy, tmx = _advance(i, j, sy, sx, tmy, tmx, tdy, tdx)
+        if not (r0 <= i < r1 and c0 <= j < c1):
+            return math.inf, -1
 
 
 @njit(cache=True)
@@ -162,19 +177,12 @@ def _cast_one(z, bmax, nrow, ncol, nbr, nbc, sx_, sy_, zlo, zhi, ox, oy, oz, dx,
     by = hy * BLOCK
     x0 = -sx_
     y0 = -sy_
-    tm = t0 + 1e-9
-    px = ox + dx * tm
-    py = oy + dy * tm
-    bj = _clamp(math.floor((px - x0) / bx), 0, nbc - 1)
-    bi = _clamp(math.floor((py - y0) / by), 0, nbr - 1)
-    stx, tmx, tdx = _axis_setup(ox, dx, x0, bx, bj)
-    sty, tmy, tdy = _axis_setup(oy, dy, y0, by, bi)
+    bj, stx, tmx, tdx = _dda_start(ox, dx, t0, x0, bx, 0, nbc - 1)
+    bi, sty, tmy, tdy = _dda_start(oy, dy, t0, y0, by, 0, nbr - 1)
     t = t0
     while True:
         tn = min(tmx, tmy, t1)
-        za = oz + dz * t
-        zb = oz + dz * tn
-        zlow = za if za < zb else zb
+        zlow = _z_low(oz, dz, t, tn)
         if zlow <= bmax[bi * nbc + bj] + 1e-9:
             r0 = bi * BLOCK
             c0 = bj * BLOCK
@@ -185,18 +193,9 @@ def _cast_one(z, bmax, nrow, ncol, nbr, nbc, sx_, sy_, zlo, zhi, ox, oy, oz, dx,
                 return th, sq
         if tn >= t1:
             return math.inf, -1
-        if tmx < tmy:
-            bj += stx
-            t = tmx
-            tmx += tdx
-            if bj < 0 or bj >= nbc:
-                return math.inf, -1
-        else:
-            bi += sty
-            t = tmy
-            tmy += tdy
-            if bi < 0 or bi >= nbr:
-                return math.inf, -1
+        bi, bj, t, tmy, tmx = _advance(bi, bj, sty, stx, tmy, tmx, tdy, tdx)
+        if not (0 <= bi < nbr and 0 <= bj < nbc):
+            return math.inf, -1
 
 
 @njit(cache=True)

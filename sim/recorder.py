@@ -55,6 +55,7 @@ from sim.foxglove_msgs import (
     Vector,
     color_msg,
     encode_jpeg,
+    label_msg,
     point3,
     quat,
     sim_ns,
@@ -279,7 +280,7 @@ class Recorder:
 
     def log_robots(self, t_s: float, kinds: Mapping[str, str]) -> None:
         """Log /robots: a box in each robot's own frame (frame-locked; Foxglove moves it by /tf)."""
-        from foxglove.messages import CubePrimitive, Pose, SceneEntity, SceneUpdate, TextPrimitive
+        from foxglove.messages import CubePrimitive, Pose, SceneEntity, SceneUpdate
 
         ents = []
         for name, kind in kinds.items():
@@ -297,19 +298,7 @@ class Recorder:
                             color=color_msg(ROBOT_COLOURS.get(kind, (1, 1, 1)), 1.0),
                         )
                     ],
-                    texts=[
-                        TextPrimitive(
-                            pose=Pose(
-                                position=vec3((0, 0, size[2] + 0.4)),
-                                orientation=quat((1, 0, 0, 0)),
-                            ),
-                            billboard=True,
-                            font_size=14.0,
-                            scale_invariant=True,
-                            color=color_msg((1, 1, 1), 1.0),
-                            text=name,
-                        )
-                    ],
+                    texts=[label_msg((0, 0, size[2] + 0.4), 14.0, (1, 1, 1), name)],
                 )
             )
         self.log_message("/robots", t_s, SceneUpdate(entities=ents))
@@ -385,7 +374,6 @@ class Recorder:
             Pose,
             SceneEntity,
             SceneUpdate,
-            TextPrimitive,
         )
 
         ents = []
@@ -413,19 +401,7 @@ class Recorder:
                             color=color_msg(rgb, STATE_ALPHA[tk.state]),
                         )
                     ],
-                    texts=[
-                        TextPrimitive(
-                            pose=Pose(
-                                position=vec3((tk.x, tk.y, tk.z + 1.0)),
-                                orientation=quat((1, 0, 0, 0)),
-                            ),
-                            billboard=True,
-                            font_size=12.0,
-                            scale_invariant=True,
-                            color=color_msg(rgb, 1.0),
-                            text=label,
-                        )
-                    ],
+                    texts=[label_msg((tk.x, tk.y, tk.z + 1.0), 12.0, rgb, label)],
                 )
             )
         self.log_message("/tasks", t_s, SceneUpdate(entities=ents))

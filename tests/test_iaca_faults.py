@@ -59,11 +59,16 @@ def test_loss_is_seeded():
     assert a == b
 
 
-def test_unconverged_consensus_raises_instead_of_guessing():
+def _row_team(n_agents: int, n_tasks: int, topology: str, **agent_kw):
+    """UAVs 5 m apart on y = 0 and ``any`` tasks 5 m apart on y = 3; (rng seeded 0, agents, tasks, graph)."""
     rng = np.random.default_rng(0)
-    agents = [BidAgent(i, f"a{i}", "uav", (5.0 * i, 0.0)) for i in range(8)]
-    tasks = [BidTask(j, f"t{j}", "any", (5.0 * j, 3.0)) for j in range(8)]
-    graph = make_comm_graph("line", 8, rng=rng)
+    agents = [BidAgent(i, f"a{i}", "uav", (5.0 * i, 0.0), **agent_kw) for i in range(n_agents)]
+    tasks = [BidTask(j, f"t{j}", "any", (5.0 * j, 3.0)) for j in range(n_tasks)]
+    return rng, agents, tasks, make_comm_graph(topology, n_agents, rng=rng)
+
+
+def test_unconverged_consensus_raises_instead_of_guessing():
+    rng, agents, tasks, graph = _row_team(8, 8, "line")
     with pytest.raises(PlanningError, match="did not agree"):
         run_iaca(agents, tasks, euclidean, graph, discount=0.97, rng=rng, loss=0.9, max_extra_rounds=0)
 
@@ -115,10 +120,7 @@ def test_dropout_before_the_first_iteration_equals_a_team_without_it():
 
 
 def test_dropout_that_splits_the_graph_is_refused():
-    rng = np.random.default_rng(0)
-    agents = [BidAgent(i, f"a{i}", "uav", (5.0 * i, 0.0)) for i in range(4)]
-    tasks = [BidTask(j, f"t{j}", "any", (5.0 * j, 3.0)) for j in range(6)]
-    star = make_comm_graph("star", 4, rng=rng)
+    rng, agents, tasks, star = _row_team(4, 6, "star")
     with pytest.raises(PlanningError, match="disconnect"):
         run_iaca(agents, tasks, euclidean, star, discount=0.97, rng=rng, dropouts={1: [0]})
     with pytest.raises(InputError, match="dropout agent id"):
@@ -152,10 +154,7 @@ def test_attack_is_harmless_after_it_stops():
 
 
 def test_attack_blocks_everything_while_it_lasts():
-    rng = np.random.default_rng(0)
-    agents = [BidAgent(i, f"a{i}", "uav", (5.0 * i, 0.0), bundle_limit=2) for i in range(4)]
-    tasks = [BidTask(j, f"t{j}", "any", (5.0 * j, 3.0)) for j in range(6)]
-    graph = make_comm_graph("complete", 4, rng=rng)
+    rng, agents, tasks, graph = _row_team(4, 6, "complete", bundle_limit=2)
     res = run_iaca(agents, tasks, euclidean, graph, discount=0.97, rng=rng, attack=Attack(agent=2, rounds=5))
     attacked = [rec for rec in res.history if rec.attacked]
     assert attacked == list(res.history[: len(attacked)])  # the first iterations, from round 0
