@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from mission.grid_search_core import SQRT2, octile_length, push, sift_down
+from mission.grid_search_core import SQRT2, octile_length, pop_fresh, push
 from mission.jps import jps, trace_jumps
 from models.errors import PlanningError
 
@@ -92,19 +92,10 @@ def _search(blocked, cost, weighted, width, start, goal, hmul):
         dr = abs(start // width - gr)
         dc = abs(start % width - gc)
         h0 = hmul * (max(dr, dc) + k2 * min(dr, dc))
-    heap[0, 0] = h0
-    heap[0, 1] = 0.0
-    heap[0, 2] = start
-    size = 1
-    while size > 0:
-        cur = int(heap[0, 2])
-        gcur = heap[0, 1]
-        size -= 1
-        if size > 0:  # pop: sift the last entry down from the root
-            sift_down(heap, size)
-        if gcur > g[cur]:
-            continue  # stale: a better entry of this node was popped before
-        if cur == goal:
+    heap, size = push(heap, 0, h0, 0.0, start)
+    while True:
+        cur, gcur, size = pop_fresh(heap, size, g)
+        if cur < 0 or cur == goal:
             break
         cr = cur // width
         cc = cur - cr * width
@@ -137,11 +128,11 @@ def _search(blocked, cost, weighted, width, start, goal, hmul):
 @numba.njit(cache=True)
 def _trace(parent, goal, width):
     """Flat padded indices from start to goal, and the geometric octile length."""
-    count = 1
+    count = 0
     cur = goal
-    while parent[cur] >= 0:
-        cur = parent[cur]
+    while cur >= 0:  # the start's parent is -1
         count += 1
+        cur = parent[cur]
     out = np.empty(count, dtype=np.int64)
     cur = goal
     for k in range(count - 1, -1, -1):
