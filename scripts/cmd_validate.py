@@ -113,12 +113,11 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from mission.robot_limits import RobotLimits
-    from models.errors import InputError
     from models.outputs import check_out_dir
+    from sim.sweep.executors import check_workers
     from sim.validation import ValidationConfig, load_controllers, validate, write_validation
 
-    if args.workers < 1:
-        raise InputError(f"expected a number of worker processes >= 1, got {args.workers}", field="--workers")
+    check_workers(args.workers)  # before the folder is made
     check_out_dir(args.out)
     robot = RobotLimits.load(args.robot_limits) if args.robot_limits is not None else RobotLimits()
     cfg = ValidationConfig(

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from models.errors import InputError, RunError
+from models.errors import RunError
 
 if TYPE_CHECKING:
     from sim.validation import ValidationConfig
@@ -78,12 +78,11 @@ def pooled_records(
     """Run the drives ``keys`` on ``workers`` processes; their records in the order of ``keys``.
 
     ``progress(done, total, label)`` is called in this process as each drive ends (completion
-    order). A drive that raises, or kills its worker, raises RunError (the others are stopped).
+    order). A drive that raises, or kills its worker, raises RunError (the others are stopped); a bad
+    ``workers`` is run_local's InputError, before any drive.
     """
     from sim.sweep.executors import run_local
 
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise InputError(f"expected a number of worker processes >= 1, got {workers!r}", field="--workers")
     by_key: dict[Key, dict[str, Any]] = {}
 
     def on_row(rec: dict[str, Any]) -> None:

@@ -64,6 +64,13 @@ def run_inline(tasks: Sequence[RunTask], on_row: OnRow) -> None:
         on_row(execute_run(t))
 
 
+def check_workers(workers: object) -> int:
+    """``workers`` when it is a whole number of worker processes >= 1; the ``--workers`` error else."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InputError(f"expected a number of worker processes >= 1, got {workers!r}", field="--workers")
+    return workers
+
+
 def run_local(
     tasks: Sequence[Any],  # RunTask for a sweep; any picklable task ``fn`` takes
     on_row: OnRow,
@@ -78,8 +85,7 @@ def run_local(
     ``preload``: the modules the fork server imports once (if this process has not started it yet);
     ``failed(task, error)``: the row of a task that raised or killed its worker (it may raise instead).
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise InputError(f"expected a number of worker processes >= 1, got {workers!r}", field="--workers")
+    check_workers(workers)
     queue: deque[Any] = deque(tasks)
     suspects: deque[Any] = deque()  # in flight when a worker died: each goes again, alone
     ctx = mp.get_context("forkserver")
