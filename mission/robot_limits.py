@@ -5,7 +5,8 @@ these limits it becomes a *prediction* of the physics verdict: a move the robot 
 grid episode as a predicted failure, so the grid's success rate predicts the physics success rate
 (DESIGN.md, "A grid twin that predicts physics"). Every figure has its source in :data:`SOURCES`;
 ``RobotLimits.load(path)`` reads a JSON file of the same fields, so a new measurement (the drivetrain
-pivot-turn / climb matrix) replaces the defaults without a code change.
+pivot-turn / climb matrix, ``scripts.robot_matrix`` writes ``robot_limits.json``) replaces the defaults
+without a code change.
 
 Rules (:func:`first_violation`, on 1 m DEM cells, a path of 4- or 8-connected cells):
 
@@ -32,8 +33,9 @@ import numpy as np
 
 from models.errors import InputError
 
-#: Where each default comes from (docs/calibration.md, docs/robots.md; the drivetrain matrix replaces
-#: the placeholders marked so).
+#: Where each default comes from (docs/calibration.md, docs/robots.md). The climb, descent and pivot
+#: figures are :func:`limits_from_matrix` of the drivetrain matrix (tests/test_robot_limits.py re-drives
+#: its edge cells).
 SOURCES: dict[str, str] = {
     "tau_threshold": (
         "docs/calibration.md, 'Re-run with the one-motor-per-side drivetrain': Youden-J threshold of the "
@@ -41,16 +43,16 @@ SOURCES: dict[str, str] = {
         "(held out TPR 0.93, FPR 0.06; round 1's four-servo robot gave 0.249)"
     ),
     "max_climb_deg": (
-        "docs/calibration.md, 'What the trials say': clean 12 m ramps reach the goal up to 35 deg "
-        "uphill and stall at 38 (placeholder until the drivetrain climb matrix)"
+        "docs/robots.md, 'Drivetrain test matrix' (python -m scripts.robot_matrix, drive = side): 6 m "
+        "straight climbs succeed up to 40 deg and slide back from 45 (friction-limited, atan 0.9 = 42)"
     ),
     "max_descent_deg": (
-        "docs/calibration.md: 35 deg downhill crosses, 40 deg tips (placeholder until the drivetrain matrix)"
+        "docs/robots.md, 'Drivetrain test matrix': 6 m straight descents stay under control (never "
+        "faster than 1.1 x top speed) up to 40 deg and slide from 45"
     ),
     "max_pivot_slope_deg": (
-        "placeholder: per-cell drives with one 90 deg turn on the spot on clean 1 m planes completed "
-        "at 4 headings x 2 turn directions up to 35 deg (ad hoc check, docs/calibration.md); the "
-        "drivetrain pivot-turn matrix replaces it"
+        "docs/robots.md, 'Drivetrain test matrix': pivots of 90 and 180 deg uphill, across and downhill "
+        "succeed on every plane up to 40 deg, the steepest the robot stands on (tan 40 < mu 0.9)"
     ),
     "pivot_turn_deg": (
         "sim/control/ugv.py UgvControlConfig.turn_in_place_rad = 0.9 rad: past this heading error the "
@@ -73,9 +75,9 @@ class RobotLimits:
     """
 
     tau_threshold: float = 0.158
-    max_climb_deg: float = 35.0
-    max_descent_deg: float = 35.0
-    max_pivot_slope_deg: float = 35.0
+    max_climb_deg: float = 40.0
+    max_descent_deg: float = 40.0
+    max_pivot_slope_deg: float = 40.0
     pivot_turn_deg: float = math.degrees(0.9)
 
     def __post_init__(self) -> None:
@@ -109,6 +111,43 @@ class RobotLimits:
     def to_dict(self) -> dict:
         """The figures and their sources, for a report."""
         return {"limits": asdict(self), "sources": dict(SOURCES)}
+
+
+def _steepest_clean(rows: list[dict]) -> float | None:
+    """The steepest slope (degrees) up to which every row at that slope and every gentler one succeeded."""
+    best = None
+    for deg in sorted({float(r["slope_deg"]) for r in rows}):
+        if not all(r["success"] for r in rows if float(r["slope_deg"]) == deg):
+            break
+        best = deg
+    return best
+
+
+def limits_from_matrix(matrix: dict, drive: str = "side") -> dict[str, float]:
+    """The climb, descent and pivot limits of one drivetrain's turn / climb matrix (scripts.robot_matrix).
+
+    Each limit is the steepest plane up to which *every* trial of its kind succeeded (every heading,
+    both turn angles for pivots): on the matrix's 5 degree steps the true limit lies between it and the
+    next slope. Returns the fields of :class:`RobotLimits` that the matrix measures (the tau threshold
+    comes from the calibration trials); a kind with no successful slope is left out. Raises
+    :class:`InputError` for a matrix without that drivetrain.
+    """
+    drives = matrix.get("drives") or {}
+    if drive not in drives:
+        raise InputError(
+            f"the robot matrix has no drivetrain {drive!r}; it has {sorted(drives)}", field="drive"
+        )
+    d = drives[drive]
+    out: dict[str, float] = {}
+    for field, key in (
+        ("max_climb_deg", "climb"),
+        ("max_descent_deg", "descent"),
+        ("max_pivot_slope_deg", "pivot"),
+    ):
+        deg = _steepest_clean(d.get(key, []))
+        if deg is not None and deg > 0.0:
+            out[field] = deg
+    return out
 
 
 class Violation(NamedTuple):

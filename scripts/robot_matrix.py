@@ -11,6 +11,12 @@ independent wheel servos, the earlier model)):
   compare how far the robot slides sideways when it pivots and when it drives an arc;
 - **straight climbs** of 6 m straight up planes of 0, 5, 10, ... degrees with the standard follower at
   top speed, until two slopes in a row fail; success = the follower is done within 25 s;
+- **straight descents**, the same 6 m straight down, until two slopes in a row fail; success = done
+  within 25 s, never more than 1 m past the goal and never faster than 1.1 x the top speed (a robot
+  that reaches the goal faster than its wheels can drive slid there, out of control);
+- the **limits** the grid twin applies (``mission.robot_limits.limits_from_matrix``: the steepest plane
+  up to which every climb, every descent, every pivot succeeded), written as ``robot_limits.json`` in
+  the format of ``mps validate --robot-limits``;
 - a **twisted-ground** pivot (a 0.4 m^-1 saddle, z = k x y: 2 cm of twist across the wheel diagonal),
   the mechanism of the "stuck while turning" failures on DEM tiles.
 
@@ -35,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mission.robot_limits import limits_from_matrix
 from models.errors import InputError
 from models.scene import RobotPlacement, SceneOptions
 from models.terrain import Terrain
@@ -178,34 +185,49 @@ def arc_trial(terrain: Terrain, params: UgvParams, yaw0: float, turn_deg: float 
 
 def climb_trial(deg: float, params: UgvParams, length_m: float = 6.0, limit_s: float = 25.0) -> dict:
     """Drive ``length_m`` straight up a plane of ``deg`` with the standard follower at top speed."""
-    world = _world(plane(deg), params, 4.0, 12.0, 0.0)
+    return _straight_trial(deg, params, +1.0, length_m, limit_s)
+
+
+def descent_trial(deg: float, params: UgvParams, length_m: float = 6.0, limit_s: float = 25.0) -> dict:
+    """Drive ``length_m`` straight down a plane of ``deg`` with the standard follower at top speed."""
+    return _straight_trial(deg, params, -1.0, length_m, limit_s)
+
+
+def _straight_trial(deg: float, params: UgvParams, sign: float, length_m: float, limit_s: float) -> dict:
+    """Up (``sign`` +1, from x = 4 m) or down (-1, from x = 20 m) the plane along x; see the callers."""
+    world = _world(plane(deg), params, 4.0 if sign > 0 else 20.0, 12.0, 0.0 if sign > 0 else math.pi)
     follower = make_follower(world, NAME)
     _settle(world, params)
     x0 = world.pose(NAME).position[0]
-    follower.set_route([[x0 + length_m * math.cos(math.radians(deg)), 12.0]])
+    follower.set_route([[x0 + sign * length_m * math.cos(math.radians(deg)), 12.0]])
     meter = _Meter(world)
     t0 = world.time_s
-    peak = 0.0
+    peak, overshoot = 0.0, False
     while world.time_s - t0 < limit_s and not follower.done:
         follower.update()
         world.step_control()
         meter.tick(False)
         peak = max(peak, float(np.linalg.norm(world.twist(NAME).linear)))
-        if follower.stalled_s > 3.0 or world.pose(NAME).position[0] < x0 - 1.0:
+        along = sign * float(world.pose(NAME).position[0] - x0)
+        if follower.stalled_s > 3.0 or along < -1.0:
             break  # stalled, or sliding back down (before it slides off the tile)
+        if along > length_m * math.cos(math.radians(deg)) + 1.0 or peak > 1.1 * params.top_speed_mps:
+            overshoot = True  # sliding faster than the wheels drive, or past the goal: out of control
+            break
     t = world.time_s - t0
-    climbed = float(world.pose(NAME).position[0] - x0) / math.cos(math.radians(deg))
+    moved = sign * float(world.pose(NAME).position[0] - x0) / math.cos(math.radians(deg))
     return {
         "slope_deg": deg,
-        "success": bool(follower.done),
+        "success": bool(follower.done) and not overshoot,
         "time_s": round(t, 2),
-        "distance_m": round(climbed, 2),
-        "mean_speed_mps": round(climbed / t, 3) if t > 0 else 0.0,
+        "distance_m": round(moved, 2),
+        "mean_speed_mps": round(moved / t, 3) if t > 0 else 0.0,
         "peak_speed_mps": round(peak, 3),
         "energy_j": round(meter.energy_j, 1),
-        "j_per_m": round(meter.energy_j / climbed, 1) if climbed > 0.1 else None,
+        "j_per_m": round(meter.energy_j / moved, 1) if moved > 0.1 else None,
         "stalled": follower.stalled_s > 3.0,
-        "slid_back": climbed < -1.0,
+        "slid_back": moved < -1.0,
+        "overshoot": overshoot,
     }
 
 
@@ -232,20 +254,33 @@ def run(drives: list[str], slopes=SLOPES_DEG, max_climb_deg: float = 60.0) -> di
                 arcs.append(
                     {"slope_deg": deg, "heading": head, "turn_deg": 90} | arc_trial(terrain, params, yaw)
                 )
-        climbs, fails, deg = [], 0, 0.0
-        while fails < 2 and deg <= max_climb_deg:
-            c = climb_trial(deg, params)
-            climbs.append(c)
-            fails = 0 if c["success"] else fails + 1
-            deg += 5.0
+        climbs = _until_two_fail(climb_trial, params, max_climb_deg)
+        descents = _until_two_fail(descent_trial, params, max_climb_deg)
         twist = twisted(0.4)
         tw = [
             {"heading": head, "turn_deg": 90} | pivot_trial(twist, params, yaw, 90, xy=(3.0, 3.0))
             for head, yaw in (("x", 0.0), ("diagonal", math.pi / 4))
         ]
-        out["drives"][drive] = {"pivot": pivots, "arc": arcs, "climb": climbs, "twisted": tw}
+        out["drives"][drive] = {
+            "pivot": pivots,
+            "arc": arcs,
+            "climb": climbs,
+            "descent": descents,
+            "twisted": tw,
+        }
     out["wall_s"] = round(time.perf_counter() - t0, 1)
     return out
+
+
+def _until_two_fail(trial, params: UgvParams, max_deg: float) -> list[dict]:
+    """``trial(deg, params)`` at 0, 5, 10, ... degrees until two slopes in a row fail (or ``max_deg``)."""
+    rows, fails, deg = [], 0, 0.0
+    while fails < 2 and deg <= max_deg:
+        r = trial(deg, params)
+        rows.append(r)
+        fails = 0 if r["success"] else fails + 1
+        deg += 5.0
+    return rows
 
 
 def _cell(r: dict) -> str:
@@ -253,6 +288,14 @@ def _cell(r: dict) -> str:
         why = "blocked" if r.get("blocked") else f"{r.get('heading_error_deg', '?')} deg short"
         return f"**fail** ({why})"
     return f"{r['time_s']:.1f} s, {r['energy_j']:.0f} J"
+
+
+def _straight_result(c: dict) -> str:
+    if c["success"]:
+        return "yes"
+    if c.get("overshoot"):
+        return "slid (out of control)"
+    return "slid back" if c["slid_back"] else "stalled" if c["stalled"] else "no"
 
 
 def markdown(res: dict, command: str) -> str:
@@ -294,24 +337,21 @@ def markdown(res: dict, command: str) -> str:
                 f" | {np.mean([r['time_s'] for r in arc]):.1f} s,"
                 f" {np.mean([r['energy_j'] for r in arc]):.0f} J |"
             )
-        lines += [
-            "",
-            "Straight climbs (6 m, follower at top speed):",
-            "",
-            "| slope | success | time | mean / peak speed | energy | J/m |",
-            "| --- | --- | --- | --- | --- | --- |",
-        ]
-        for c in d["climb"]:
-            res_txt = (
-                "yes"
-                if c["success"]
-                else ("slid back" if c["slid_back"] else "stalled" if c["stalled"] else "no")
-            )
-            lines.append(
-                f"| {c['slope_deg']:g} deg | {res_txt} ({c['distance_m']:.1f} m) | {c['time_s']:.1f} s | "
-                f"{c['mean_speed_mps']:.2f} / {c['peak_speed_mps']:.2f} m/s | {c['energy_j']:.0f} J | "
-                f"{c['j_per_m'] if c['j_per_m'] is not None else '-'} |"
-            )
+        for key, title in (("climb", "climbs"), ("descent", "descents")):
+            lines += [
+                "",
+                f"Straight {title} (6 m, follower at top speed):",
+                "",
+                "| slope | success | time | mean / peak speed | energy | J/m |",
+                "| --- | --- | --- | --- | --- | --- |",
+            ]
+            for c in d.get(key, []):
+                lines.append(
+                    f"| {c['slope_deg']:g} deg | {_straight_result(c)} ({c['distance_m']:.1f} m) | "
+                    f"{c['time_s']:.1f} s | {c['mean_speed_mps']:.2f} / {c['peak_speed_mps']:.2f} m/s | "
+                    f"{c['energy_j']:.0f} J | {c['j_per_m'] if c['j_per_m'] is not None else '-'} |"
+                )
+        lines += ["", f"Limits (every trial succeeded up to): {limits_from_matrix(res, drive)}"]
         lines += ["", "Pivot 90 deg on twisted ground (saddle k = 0.4 / m, 2 cm of diagonal twist):", ""]
         lines += [
             f"- heading {r['heading']}: {_cell(r)}" + (f" — {r['blocked']}" if r["blocked"] else "")
@@ -342,6 +382,10 @@ def main(argv: list[str] | None = None) -> int:
     res["command"] = command
     (out / "robot_matrix.json").write_text(json.dumps(res, indent=1))
     (out / "robot_matrix.md").write_text(markdown(res, command))
+    if "side" in res["drives"]:  # the model's drivetrain: the limits the grid twin applies
+        limits = limits_from_matrix(res, "side")
+        (out / "robot_limits.json").write_text(json.dumps(limits, indent=1) + "\n")
+        print(f"limits of the model (drive = side): {limits}")
     print(f"wrote {out / 'robot_matrix.md'} ({res['wall_s']} s)")
     return 0
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mission.features import slope_map_deg
-from mission.robot_limits import SOURCES, RobotLimits, first_violation
+from mission.robot_limits import SOURCES, RobotLimits, first_violation, limits_from_matrix
 from models.errors import InputError
 from policies.validation_grid import (
     Episode,
@@ -36,6 +36,36 @@ def test_defaults_have_sources_and_load_from_json(tmp_path):
         RobotLimits(tau_threshold=1.5)
 
 
+def test_limits_from_matrix_take_the_steepest_plane_below_the_first_failure():
+    def rows(ok_upto, headings=("uphill", "downhill")):
+        return [
+            {"slope_deg": d, "heading": h, "success": d <= ok_upto} for d in (0, 5, 10, 15) for h in headings
+        ]
+
+    pivots = rows(10)
+    pivots[1]["success"] = False  # one heading at 0 deg fails: no clean slope at all
+    matrix = {"drives": {"side": {"climb": rows(10), "descent": rows(5), "pivot": pivots}}}
+    assert limits_from_matrix(matrix) == {"max_climb_deg": 10.0, "max_descent_deg": 5.0}
+    with pytest.raises(InputError, match="no drivetrain 'wheel'"):
+        limits_from_matrix(matrix, "wheel")
+
+
+@pytest.mark.slow
+def test_default_limits_are_the_edge_of_the_drivetrain_matrix():
+    """The defaults are what the matrix measures (docs/robots.md): climbs and descents hold at the
+    limit and fail 5 deg past it; every pivot holds at the limit."""
+    from models.ugv import UgvParams
+    from scripts.robot_matrix import HEADINGS, climb_trial, descent_trial, pivot_trial, plane
+
+    lim, params = RobotLimits(), UgvParams()
+    for trial, edge in ((climb_trial, lim.max_climb_deg), (descent_trial, lim.max_descent_deg)):
+        assert trial(edge, params)["success"], trial.__name__
+        assert not trial(edge + 5.0, params)["success"], trial.__name__
+    ground = plane(lim.max_pivot_slope_deg)
+    for yaw in HEADINGS.values():
+        assert pivot_trial(ground, params, yaw, 90)["success"]
+
+
 def _maps(height):
     tau = np.full(height.shape, 0.8)
     return height, tau, slope_map_deg(height, 1.0)
@@ -43,11 +73,11 @@ def _maps(height):
 
 def test_climb_descent_tau_and_pivot_rules():
     h = np.zeros((6, 6))
-    h[:, 3:] = math.tan(math.radians(40.0))  # a 40 deg step up between columns 2 and 3
+    h[:, 3:] = math.tan(math.radians(44.0))  # a 44 deg step up between columns 2 and 3
     height, tau, slope = _maps(h)
     east = [(1, 0), (1, 1), (1, 2), (1, 3)]
     v = first_violation(east, height, tau, slope, 1.0, RobotLimits(), pivots=False)
-    assert v.rule == "climb" and v.index == 3 and v.value == pytest.approx(40.0)
+    assert v.rule == "climb" and v.index == 3 and v.value == pytest.approx(44.0)
     v = first_violation(east[::-1], height, tau, slope, 1.0, RobotLimits(), pivots=False)
     assert v.rule == "descent"
     assert (
@@ -55,7 +85,7 @@ def test_climb_descent_tau_and_pivot_rules():
     )
     tau[1, 1] = 0.1  # under the threshold (0.158)
     assert first_violation(east, height, tau, slope, 1.0, RobotLimits(), pivots=False).rule == "tau"
-    # a 90 deg turn in cell (1, 2), whose slope feature is 40 deg (its east neighbour is the step)
+    # a 90 deg turn in cell (1, 2), whose slope feature is 44 deg (its east neighbour is the step)
     tau[1, 1] = 0.8
     turn = [(1, 0), (1, 1), (1, 2), (2, 2)]
     lim = RobotLimits(max_pivot_slope_deg=30.0)
@@ -125,7 +155,7 @@ def test_failure_kind_names_the_manoeuvre_and_judges_it_by_the_limits():
     end = {"tau": 0.6, "slope_deg": 12.0, "heading_error_deg": 80.0, "grade_deg": 5.0}
     assert failure_kind("stuck", end, RobotLimits()) == {"failure_kind": "stuck:pivot", "within_limits": True}
     assert not failure_kind("stuck", end, RobotLimits(max_pivot_slope_deg=10.0))["within_limits"]
-    climb = {**end, "heading_error_deg": 20.0, "grade_deg": 38.0}
+    climb = {**end, "heading_error_deg": 20.0, "grade_deg": 42.0}
     assert failure_kind("stuck", climb, RobotLimits()) == {
         "failure_kind": "stuck:climb",
         "within_limits": False,
