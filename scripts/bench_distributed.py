@@ -137,6 +137,10 @@ def default_mission(out: Path, sensing: bool) -> dict:
             "pids": {n: a.get("pid") for n, a in s["agents"].items()},
             "messages": {k: v for k, v in s.get("messages", {}).items() if k != "agents"},
             "consensus_time_s": (s.get("consensus") or {}).get("time_s"),
+            "policy": s.get("policy"),
+            "min_ugv_separation_m": s.get("min_ugv_separation_m"),
+            "same_cell": len((s.get("distributed") or {}).get("same_cell", [])),
+            "keep_out_stops": s["cbca"]["keep_out_stops"],
         }
     res["same_allocation"] = res["inprocess"]["allocation"] == res["zenoh"]["allocation"]
     return res

@@ -189,9 +189,10 @@ def _run_mission(scenario: Scenario, out_dir: Path, opts: RunOptions) -> dict[st
     out_dir = check_out_dir(out_dir)
     with RunFolder(out_dir, opts.command, RUN_OUTPUTS):  # makes and claims the folder
         # [comm] transport = "zenoh": one process per agent, ended on every exit path (sim.distributed)
+        from sim.distributed.onboard_policy import onboard_setup
         from sim.distributed.session import agent_processes
 
-        with agent_processes(scenario, out_dir) as dist:
+        with agent_processes(scenario, out_dir, onboard_setup(opts)) as dist:
             return _execute(scenario, out_dir, opts, terrain, policies, timer, wall0, dist)
 
 
@@ -337,16 +338,10 @@ def _make_sensors(world: World, scenario: Scenario, opts: RunOptions) -> dict[st
     """One TerrainSensor per UGV (sim.sensing), or none when sensing is off."""
     if not opts.sensing:
         return {}
-    from dataclasses import replace
-
-    from mission.fuzzy import FuzzyConfig, FuzzyModel
+    from sim.sensed_map import sensing_model
     from sim.sensing import TerrainSensor
 
-    cfg = FuzzyConfig()
-    if opts.tau_table_steps is not None:
-        slope_step, rough_step = opts.tau_table_steps
-        cfg = replace(cfg, table_steps=(float(slope_step), float(rough_step)))
-    model = FuzzyModel(cfg)
+    model = sensing_model(opts.tau_table_steps)
     n = int(opts.local_map_cells)
     return {
         a.name: TerrainSensor(world, a.name, lidar=opts.lidar, map_shape=(n, n), model=model)

@@ -42,6 +42,7 @@ import mujoco
 import numpy as np
 
 from models.errors import InputError
+from sim.lidar_beams import beam_directions
 from sim.lidar_fast import HfieldSet
 from sim.rates import compute_n_steps
 from sim.world import World
@@ -196,11 +197,7 @@ class Lidar:
         self._body = int(m.site_bodyid[self.site])
         self._own = np.zeros(m.ngeom, dtype=bool)
         self._own[world.robot_geoms(robot)] = True
-        el = np.deg2rad(self.config.elevation_deg())[:, None]
-        az = np.deg2rad(self.config.azimuth_deg())[None, :]
-        self.directions_sensor = np.stack(
-            np.broadcast_arrays(np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)), axis=-1
-        )
+        self.directions_sensor = beam_directions(self.config.elevation_deg(), self.config.azimuth_deg())
         terrain = world.terrain_geoms()
         self._terrain = np.zeros(m.ngeom, dtype=bool)
         self._terrain[terrain] = True

@@ -144,6 +144,9 @@ class LidarLog:
                 continue
             with timer("lidar"):
                 scan = sensor.update(self.rng)
+                on_scan = getattr(self.task, "on_scan", None)  # a distributed world publishes it
+                if on_scan is not None:
+                    on_scan(world, name, scan)
             if k % self.cloud_every == 0:
                 with timer("recording"):
                     rec.log_point_cloud(t, name, scan)

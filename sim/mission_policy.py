@@ -9,7 +9,7 @@ one.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -22,6 +22,131 @@ if TYPE_CHECKING:
     from sim.world import World
 
 
+class PolicyChoice(NamedTuple):
+    """One policy decision: the ``cell`` to drive to and the policy's ``action``.
+
+    ``fallback`` is True when the policy chose a blocked or off-grid cell (``chosen``) and the next
+    cell of the approximate path was taken instead.
+    """
+
+    cell: Cell
+    action: int
+    fallback: bool
+    chosen: Cell
+
+
+def path_progress(route: list[Cell], cell: Cell) -> int:
+    """Index on the approximate path ``route`` nearest to ``cell`` (Chebyshev distance, first on ties)."""
+    d = [max(abs(r - cell[0]), abs(c - cell[1])) for r, c in route]
+    return int(np.argmin(d)) if d else 0
+
+
+def subgoal_xy(
+    route: list[Cell],
+    cell: Cell,
+    task_cell: Cell,
+    task_xy: tuple[float, float],
+    lookahead: int,
+    cell_size: float,
+) -> tuple[float, float]:
+    """The policy's subgoal (metres): ``lookahead`` cells ahead on ``route`` from ``cell``.
+
+    Never past the next task's cell; the task itself (``task_xy``) once the robot stands on the subgoal.
+    """
+    k = path_progress(route, cell)
+    j = min(k + lookahead, len(route) - 1)
+    if task_cell in route[k : j + 1]:
+        j = k + route[k : j + 1].index(task_cell)
+    if route[j] == cell and task_cell != cell:  # at the subgoal already: aim at the task itself
+        return task_xy
+    return center_of(route[j][0], route[j][1], cell_size)
+
+
+def sensed_tau8(sensor: Any, cell: Cell, blocked: np.ndarray, unknown: float) -> np.ndarray:
+    """tau_1..tau_8 (N, NE, ... NW) from a UGV's sensed map; blocked/off-grid -1, unknown ``unknown``.
+
+    The one neighbour-tau definition (mission.traversability.neighbour_tau) the policies were
+    trained on, applied to the sensed map (sim.sensed_map.SensedMap.neighbour_tau).
+    """
+    from policies.env import OBSTACLE_OBS
+
+    return sensor.neighbour_tau(cell, blocked=blocked, obstacle=OBSTACLE_OBS, unknown=unknown)
+
+
+def policy_observation(
+    sensor: Any,
+    grid: Any,
+    cell: Cell,
+    subgoal: tuple[float, float],
+    goal: tuple[float, float],
+    variant: str,
+    last_action: int | None,
+    cfg: Any,
+    who: str = "",
+) -> np.ndarray:
+    """The policy's state at ``cell`` from the UGV's sensing: eq. 3.20 (``thesis``) or ``patch``.
+
+    ``subgoal`` is on the agent's approximate path (:func:`subgoal_xy`), ``goal`` its next task
+    (metres); the ``patch`` window is the sensed tau around the cell (blocked and off-grid -1,
+    unsensed ``cfg.unknown_tau``), its distances scaled by the subgoal look-ahead and the grid's side
+    as in training (policies.env.patch_observation).
+    """
+    from policies.env import OBSTACLE_OBS, patch_observation, thesis_observation
+
+    sx, sy = subgoal
+    cx, cy = center_of(cell[0], cell[1], grid.cell_size)
+    if variant == "thesis":
+        return thesis_observation(
+            math.atan2(sy - cy, sx - cx), sensed_tau8(sensor, cell, grid.blocked, cfg.unknown_tau)
+        )
+    if variant != "patch":
+        raise InputError(f"UGV {who!r}: mps run reads the thesis or patch state, not {variant!r}")
+    cs = grid.cell_size
+    gx, gy = goal
+    goal_d = math.hypot(gx - cx, gy - cy) / cs
+    window = sensor.tau_window(cell, 2, blocked=grid.blocked, obstacle=OBSTACLE_OBS, unknown=cfg.unknown_tau)
+    return patch_observation(
+        math.atan2(sy - cy, sx - cx),
+        math.hypot(sx - cx, sy - cy) / cs,
+        math.atan2(gy - cy, gx - cx) if goal_d > 0 else 0.0,
+        goal_d,
+        window,
+        last_action,
+        lookahead_cells=cfg.policy_lookahead_cells,
+        size=max(grid.shape),
+    )
+
+
+def policy_cell(
+    driver: Any,
+    sensor: Any,
+    grid: Any,
+    cfg: Any,
+    cell: Cell,
+    route: list[Cell],
+    task: tuple[Cell, tuple[float, float]],
+    last_action: int | None,
+    who: str = "",
+) -> PolicyChoice:
+    """Ask a learned policy for the next cell from ``cell`` (Fig. 3.19), the one rule of every caller.
+
+    ``route`` is the approximate (A*) path, ``task`` the next task's (cell, (x, y) m); the subgoal,
+    the observation and the move follow :func:`subgoal_xy`, :func:`policy_observation` and
+    policies.grid4.MOVES. A blocked or off-grid choice takes the path's next cell instead.
+    """
+    from policies.grid4 import MOVES
+
+    sub = subgoal_xy(route, cell, task[0], task[1], cfg.policy_lookahead_cells, grid.cell_size)
+    obs = policy_observation(sensor, grid, cell, sub, task[1], driver.variant, last_action, cfg, who)
+    action = driver.act(obs, deterministic=True)
+    nxt = (cell[0] + MOVES[action][0], cell[1] + MOVES[action][1])
+    rows, cols = grid.shape
+    if not (0 <= nxt[0] < rows and 0 <= nxt[1] < cols) or grid.blocked[nxt]:
+        k = path_progress(route, cell)
+        return PolicyChoice(route[min(k + 1, len(route) - 1)], action, True, nxt)
+    return PolicyChoice(nxt, action, False, nxt)
+
+
 class PolicyDriving(MissionParts):
     """The policy steps of :class:`sim.mission_task.MissionTask` (below: the state it adds)."""
 
@@ -31,72 +156,19 @@ class PolicyDriving(MissionParts):
     policy_overrides: int
 
     def _progress(self, name: str, cell: Cell) -> int:
-        """Index on the approximate path nearest to ``cell`` (Chebyshev distance, first on ties)."""
-        route = self.agents[name].route_cells
-        d = [max(abs(r - cell[0]), abs(c - cell[1])) for r, c in route]
-        return int(np.argmin(d)) if d else 0
-
-    def _subgoal(self, name: str, cell: Cell) -> tuple[float, float]:
-        st = self.agents[name]
-        route = st.route_cells
-        k = self._progress(name, cell)
-        j = min(k + self.cfg.policy_lookahead_cells, len(route) - 1)
-        nxt = self.task_cells[st.bundle[0]]
-        if nxt in route[k : j + 1]:
-            j = k + route[k : j + 1].index(nxt)
-        if route[j] == cell and nxt != cell:  # at the subgoal already: aim at the task itself
-            return self.tasks[st.bundle[0]].position
-        return center_of(route[j][0], route[j][1], self.grid.cell_size)
+        """Index on the approximate path nearest to ``cell`` (:func:`path_progress`)."""
+        return path_progress(self.agents[name].route_cells, cell)
 
     def _tau8(self, name: str, cell: Cell) -> np.ndarray:
-        """tau_1..tau_8 (N, NE, ... NW) from the UGV's sensed map; blocked/off-grid -1, unknown filled.
+        """The UGV's sensed tau_1..tau_8 at ``cell`` (:func:`sensed_tau8`)."""
+        return sensed_tau8(self.sensors[name], cell, self.grid.blocked, self.cfg.unknown_tau)
 
-        The one neighbour-tau definition (mission.traversability.neighbour_tau) the policies were
-        trained on, applied to the sensed map (sim.sensing.TerrainSensor.neighbour_tau).
-        """
-        from policies.env import OBSTACLE_OBS
-
-        return self.sensors[name].neighbour_tau(
-            cell, blocked=self.grid.blocked, obstacle=OBSTACLE_OBS, unknown=self.cfg.unknown_tau
-        )
-
-    def _policy_observation(self, name: str, cell: Cell, variant: str) -> np.ndarray:
-        """The policy's state at ``cell`` from the UGV's sensing: eq. 3.20 (``thesis``) or ``patch``.
-
-        The subgoal is on the agent's approximate path (:meth:`_subgoal`), the goal is its next task;
-        the ``patch`` window is the sensed tau around the cell (blocked and off-grid -1, unsensed
-        ``unknown_tau``), its distances scaled by the subgoal look-ahead and the grid's side as in
-        training (policies.env.patch_observation).
-        """
-        from policies.env import OBSTACLE_OBS, patch_observation, thesis_observation
-
-        sx, sy = self._subgoal(name, cell)
-        cx, cy = center_of(cell[0], cell[1], self.grid.cell_size)
-        if variant == "thesis":
-            return thesis_observation(math.atan2(sy - cy, sx - cx), self._tau8(name, cell))
-        if variant != "patch":
-            raise InputError(f"UGV {name!r}: mps run reads the thesis or patch state, not {variant!r}")
-        cs = self.grid.cell_size
-        gx, gy = self.tasks[self.agents[name].bundle[0]].position
-        goal_d = math.hypot(gx - cx, gy - cy) / cs
-        window = self.sensors[name].tau_window(
-            cell, 2, blocked=self.grid.blocked, obstacle=OBSTACLE_OBS, unknown=self.cfg.unknown_tau
-        )
-        return patch_observation(
-            math.atan2(sy - cy, sx - cx),
-            math.hypot(sx - cx, sy - cy) / cs,
-            math.atan2(gy - cy, gx - cx) if goal_d > 0 else 0.0,
-            goal_d,
-            window,
-            self.policy_last_action.get(name),
-            lookahead_cells=self.cfg.policy_lookahead_cells,
-            size=max(self.grid.shape),
-        )
+    def _next_task(self, name: str) -> tuple[Cell, tuple[float, float]]:
+        first = self.agents[name].bundle[0]
+        return self.task_cells[first], self.tasks[first].position
 
     def _policy_move(self, world: World, name: str, pose: Any) -> None:
         """Ask the policy for the next cell once the robot has reached the last one it was sent to."""
-        from policies.grid4 import MOVES
-
         target = self.policy_target.get(name)
         x, y = float(pose.position[0]), float(pose.position[1])
         if target is not None and math.hypot(target[0] - x, target[1] - y) > self.cfg.policy_reach_m:
@@ -116,22 +188,30 @@ class PolicyDriving(MissionParts):
             self.policy_target[name] = (tx, ty)
             self.followers[name].set_route([(tx, ty)])
             return
-        action = driver.act(self._policy_observation(name, cell, driver.variant), deterministic=True)
-        self.policy_last_action[name] = action
-        nxt = (cell[0] + MOVES[action][0], cell[1] + MOVES[action][1])
+        choice = policy_cell(
+            driver,
+            self.sensors[name],
+            self.grid,
+            self.cfg,
+            cell,
+            self.agents[name].route_cells,
+            self._next_task(name),
+            self.policy_last_action.get(name),
+            name,
+        )
+        self.policy_last_action[name] = choice.action
         self.policy_decisions += 1
-        rows, cols = self.grid.shape
-        if not (0 <= nxt[0] < rows and 0 <= nxt[1] < cols) or self.grid.blocked[nxt]:
-            route = self.agents[name].route_cells
-            k = self._progress(name, cell)
-            fallback = route[min(k + 1, len(route) - 1)]
+        if choice.fallback:
             self.policy_overrides += 1
             self._emit(
                 world.time_s,
                 "log",
-                {"level": "warning", "text": f"{name}: policy chose blocked/off-grid {nxt}; took {fallback}"},
+                {
+                    "level": "warning",
+                    "text": f"{name}: policy chose blocked/off-grid {choice.chosen}; took {choice.cell}",
+                },
             )
-            nxt = fallback
+        nxt = choice.cell
         self.policy_target[name] = center_of(nxt[0], nxt[1], self.grid.cell_size)
         self.agents[name].repair = False
         self.followers[name].set_route([self.policy_target[name]])

@@ -33,18 +33,19 @@ import numpy as np
 
 from mission.fuzzy import FuzzyModel
 from mission.localmap import LocalElevationMap
-from mission.traversability import neighbour_tau, tau_maps, tau_window
+from mission.traversability import tau_maps
 from models.errors import InputError
 from models.scene import RobotPlacement
 from models.terrain import Terrain
 from sim.follower import UgvFollower, make_follower
 from sim.lidar import Lidar, LidarConfig, Scan
 from sim.runner import RateCallback, Runner
+from sim.sensed_map import SensedMap, add_points_near
 from sim.world import World
 
 
-class TerrainSensor:
-    """A UGV's LiDAR feeding its local elevation map; tau where the map knows the ground."""
+class TerrainSensor(SensedMap):
+    """A UGV's LiDAR feeding its local elevation map (a sim.sensed_map.SensedMap): tau where it knows."""
 
     def __init__(
         self,
@@ -65,12 +66,10 @@ class TerrainSensor:
             )
         self.world = world
         self.robot = robot
-        self.map_range_m = map_range_m
-        self.model = model if model is not None else FuzzyModel()
         cell = world.terrain.cell_size if cell_size is None else float(cell_size)
         pos = world.pose(robot).position
-        self.map = LocalElevationMap(map_shape, cell, (float(pos[0]), float(pos[1])))
-        self.scans = 0
+        centre = (float(pos[0]), float(pos[1]))
+        super().__init__(map_shape, cell, centre, model=model, map_range_m=map_range_m)
 
     @property
     def every(self) -> int:
@@ -80,81 +79,18 @@ class TerrainSensor:
     def update(self, rng: np.random.Generator | None = None) -> Scan:
         """Scan now, recentre the map on the robot and add the hits within ``map_range_m``."""
         scan = self.lidar.scan(rng)
-        self.map.recentre((float(scan.origin[0]), float(scan.origin[1])))
-        add_hits(self.map, scan, self.map_range_m)
-        self.scans += 1
+        self.add_scan(scan.origin, scan.hits_world())
         return scan
-
-    def tau(self) -> np.ndarray:
-        """(rows, cols) sensed tau of the local map; NaN where the 3x3 window is not fully sensed."""
-        return self.map.tau(self.model)
 
     def robot_cell(self) -> tuple[int, int]:
         """Local-map (row, col) of the robot's root frame."""
         p = self.world.pose(self.robot).position
         return self.map.cell_of(float(p[0]), float(p[1]))
 
-    def _view(
-        self, cell: tuple[int, int] | None, blocked: np.ndarray | None, grid_origin: tuple[int, int]
-    ) -> tuple[np.ndarray, int, int, np.ndarray, tuple[int, int]]:
-        """(sensed tau, grid row, grid col, grid obstacle mask, grid-to-map offset) for the readers below."""
-        tau = self.tau()
-        if blocked is None:  # the local map is the grid
-            r, c = self.robot_cell() if cell is None else cell
-            return tau, int(r), int(c), np.zeros(tau.shape, dtype=bool), (0, 0)
-        o_r, o_c = self.map.origin_cell
-        offset = (int(grid_origin[0]) - o_r, int(grid_origin[1]) - o_c)
-        if cell is None:
-            lr, lc = self.robot_cell()
-            cell = (lr - offset[0], lc - offset[1])
-        return tau, int(cell[0]), int(cell[1]), np.asarray(blocked, dtype=bool), offset
-
-    def tau_window(
-        self,
-        cell: tuple[int, int] | None = None,
-        radius: int = 1,
-        *,
-        blocked: np.ndarray | None = None,
-        grid_origin: tuple[int, int] = (0, 0),
-        obstacle: float = float("nan"),
-        unknown: float = float("nan"),
-    ) -> np.ndarray:
-        """The sensed (2 radius + 1)^2 tau window around a cell (row 0 south), by the one definition.
-
-        :func:`mission.traversability.tau_window` on the sensed per-cell tau map. Without ``blocked`` the
-        window is on the local map, centred on ``cell`` (default: the robot's); cells off the map read
-        ``obstacle``, unsensed ones ``unknown``. With a planning grid's ``blocked`` mask, ``cell``
-        (default: the robot's) is a grid cell, grid cell (0, 0) is world cell ``grid_origin`` (row,
-        col), and off-grid or blocked cells read ``obstacle``.
-        """
-        tau, r, c, mask, offset = self._view(cell, blocked, grid_origin)
-        return tau_window(tau, r, c, radius, blocked=mask, offset=offset, obstacle=obstacle, unknown=unknown)
-
-    def neighbour_tau(
-        self,
-        cell: tuple[int, int] | None = None,
-        *,
-        blocked: np.ndarray | None = None,
-        grid_origin: tuple[int, int] = (0, 0),
-        obstacle: float = float("nan"),
-        unknown: float = float("nan"),
-    ) -> np.ndarray:
-        """Sensed tau_1..tau_8 (N, NE, E, SE, S, SW, W, NW) around a cell; arguments of :meth:`tau_window`.
-
-        :func:`mission.traversability.neighbour_tau`, the function the training env reads, on the
-        sensed map.
-        """
-        tau, r, c, mask, offset = self._view(cell, blocked, grid_origin)
-        return neighbour_tau(tau, r, c, blocked=mask, offset=offset, obstacle=obstacle, unknown=unknown)
-
 
 def add_hits(lmap: LocalElevationMap, scan: Scan, max_range_m: float | None) -> int:
     """Add the scan's hits within ``max_range_m`` horizontal metres of the sensor; returns how many landed."""
-    pts = scan.hits_world()
-    if max_range_m is not None and pts.size:
-        d2 = (pts[:, 0] - scan.origin[0]) ** 2 + (pts[:, 1] - scan.origin[1]) ** 2
-        pts = pts[d2 <= max_range_m * max_range_m]
-    return lmap.add_points(pts) if pts.size else 0
+    return add_points_near(lmap, scan.hits_world(), scan.origin, max_range_m)
 
 
 @dataclass(frozen=True)

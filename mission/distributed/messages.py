@@ -55,13 +55,24 @@ class RobotState(Message):
 
 @dataclass(frozen=True)
 class LidarScan(Message):
-    """A planar scan of one robot's LiDAR: ``ranges`` m from ``angle_min`` rad by ``angle_step`` rad."""
+    """One scan of a robot's spinning multi-channel LiDAR (world -> its agent), cast at sim time ``t``.
+
+    ``origin`` (x, y, z) m and ``rotation`` (9 floats, row-major, world-from-sensor) are the sensor's
+    pose; beam ``(i, j)`` has elevation ``elevation_deg[i]`` and azimuth ``azimuth_min_deg + j *
+    azimuth_step_deg`` (degrees, counter-clockwise from the sensor's x axis). ``ranges``: the
+    (channels, columns) ranges in metres, row-major, as little-endian float32 bytes; NaN where a
+    beam returned nothing. Version 2 (version 1 was a planar scan with ranges as a list of floats).
+    """
 
     SCHEMA: ClassVar[str] = "lidar_scan"
+    VERSION: ClassVar[int] = 2
     robot: str = ""
-    angle_min: float = 0.0
-    angle_step: float = 0.0
-    ranges: tuple[float, ...] = ()
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    elevation_deg: tuple[float, ...] = ()
+    azimuth_min_deg: float = 0.0
+    azimuth_step_deg: float = 1.0
+    ranges: bytes = b""
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,9 @@ process (docs/distributed.md "Agent process"):
    network model: they are the robot's onboard link (:class:`OnboardSplit`);
 3. for each RobotState the world publishes at a sync point (sim time t): advances its clock to
    t, hands the state to the brain, runs what the radio delivered by t, and acks t
-   (``mps/<run>/sim/ack/<name>``, with its traffic counts) after everything the brain sent;
+   (``mps/<run>/sim/ack/<name>``, with its traffic counts) after everything the brain sent; a
+   LidarScan of its robot (``robot/<name>/lidar``, onboard too) is handed over the same way, at
+   its sim time, without an ack;
 4. ends on the world's ``stop``, or when its robot's state says ``braking`` (the world saw it
    fail): it withdraws, so the others see its token vanish exactly as for a killed process.
 """
@@ -62,21 +64,26 @@ class OnboardSplit(Transport):
     itself (:meth:`deliver_state`) after advancing the clock to its time.
     """
 
-    def __init__(self, raw: Transport, radio: Transport, state_key: str, cmd_key: str) -> None:
+    def __init__(
+        self, raw: Transport, radio: Transport, state_key: str, cmd_key: str, lidar_key: str | None = None
+    ) -> None:
         self.name = raw.name
         self.raw, self.radio = raw, radio
         self.state_key, self.cmd_key = state_key, cmd_key
         self.state_callbacks: list[MessageCallback] = []
+        self.onboard: dict[str, list[MessageCallback]] = {state_key: self.state_callbacks}
+        if lidar_key is not None:
+            self.onboard[lidar_key] = []
 
     def publish(self, key: str, payload: bytes) -> None:
         """The robot's commands go on board, the rest by radio."""
         (self.raw if key == self.cmd_key else self.radio).publish(key, payload)
 
     def subscribe(self, key_expr: str, callback: MessageCallback) -> Handle:
-        """The robot's state is delivered by the agent loop; every other key comes by radio."""
-        if key_expr == self.state_key:
-            self.state_callbacks.append(callback)
-            return _Held(self.state_callbacks, callback)
+        """The robot's state (and scans) are delivered by the agent loop; every other key comes by radio."""
+        if key_expr in self.onboard:
+            self.onboard[key_expr].append(callback)
+            return _Held(self.onboard[key_expr], callback)
         return self.radio.subscribe(key_expr, callback)
 
     def declare_token(self, key: str) -> Handle:
@@ -89,8 +96,12 @@ class OnboardSplit(Transport):
 
     def deliver_state(self, payload: bytes) -> None:
         """Hand a RobotState payload to the brain's subscription."""
-        for cb in list(self.state_callbacks):
-            cb(self.state_key, payload)
+        self.deliver(self.state_key, payload)
+
+    def deliver(self, key: str, payload: bytes) -> None:
+        """Hand an onboard payload (its robot's state or scan) to the brain's subscriptions of ``key``."""
+        for cb in list(self.onboard.get(key, ())):
+            cb(key, payload)
 
     def poll(self) -> int:
         """Run what Zenoh has delivered (the radio schedules it on the clock)."""
@@ -117,8 +128,9 @@ class AgentProcess:
         self.clock = ManualClock()
         self.raw = ZenohTransport(name, connect=[connect])
         self.radio = NetworkModel(sc.comm.network, int(setup["network_seed"])).wrap(self.raw, self.clock)
+        self.lidar_key = keys.lidar(run, name)
         self.transport = OnboardSplit(
-            self.raw, self.radio, keys.robot_state(run, name), keys.command(run, name)
+            self.raw, self.radio, keys.robot_state(run, name), keys.command(run, name), self.lidar_key
         )
         self.plane = ControlPlane(self.raw, run)
         self._inbox: queue.Queue[bytes | None] = queue.Queue()
@@ -128,6 +140,7 @@ class AgentProcess:
                 keys.robot_state(run, name), lambda s: self._inbox.put(s.payload.to_bytes())
             ),
             session.declare_subscriber(self.plane.keys.control(), lambda _s: self._inbox.put(None)),
+            session.declare_subscriber(self.lidar_key, lambda s: self._inbox.put(s.payload.to_bytes())),
         ]
         try:
             self.brain = load_factory(setup["brain"])(name, setup)
@@ -139,13 +152,17 @@ class AgentProcess:
 
     def run(self) -> int:
         """Serve sync points until the world stops the run or the robot fails; return the exit code."""
-        from mission.distributed.messages import RobotState, decode
+        from mission.distributed.messages import LidarScan, RobotState, decode
 
         while True:
             payload = self._inbox.get()
             if payload is None:
                 return 0
             state = decode(payload)
+            if isinstance(state, LidarScan):  # its robot's scan: to the brain at the scan's sim time
+                self.clock.advance(max(float(state.t), self.clock.now()))
+                self.transport.deliver(self.lidar_key, payload)
+                continue
             if not isinstance(state, RobotState):
                 continue
             t = max(float(state.t), self.clock.now())

@@ -18,10 +18,16 @@ A mission.distributed.node.Brain (what sim.distributed.agent_node runs in each a
   UGV's speed, as in process). Its RouteCommand then carries the tasks and no waypoints, and the
   CbcaAgent drives the robot cell by cell (NextCellCommand: move or hold). A new route enters the
   CbcaAgent's plan at the start of its next tick (never inside a tick, whose decision was made on
-  the old plan); without tasks its plan is its cell, so a parked UGV is still avoided. UGVs
-  driven by a learned policy or the GA are outside this CBCA: their route is the approximate
-  path of their onboard local planner (sim.distributed.world_node), and the onboard keep-out
-  reflex is all that keeps them apart.
+  the old plan); without tasks its plan is its cell, so a parked UGV is still avoided.
+- **Policy UGVs** (a learned policy: sim.distributed.onboard_policy): the brain builds the robot's
+  local map from the world's LidarScans and runs the policy itself. Its route is the approximate
+  path the policy's subgoals lie on (its RouteCommand carries only the tasks); the policy's next
+  cell is the robot's horizon in the CbcaAgent (its plan: its cell, then that cell; no milestones),
+  so a conflict is repaired by the windowed planner or held as for an A* UGV (sim.mission_policy's
+  in-process rule), and the policy is asked again once the robot stands in the cell it committed
+  to. Without CBCA (a lone UGV, or ``cbca`` off) the brain sends the policy's cells as
+  NextCellCommands itself, each once the robot is within ``policy_reach_m`` of the last. GA UGVs
+  stay outside CBCA, their local planner on board in the world (sim.distributed.world_node).
 - The agent builds its grid itself from the scenario (mission.plan.load_terrain / build_grid with
   the scenario's seed), as every robot loaded with the same mission file would.
 """
@@ -34,11 +40,23 @@ from typing import Any
 import numpy as np
 
 from mission.distributed import keys
-from mission.distributed.messages import CbcaShare, Message, RobotState, RouteCommand
+from mission.distributed.messages import (
+    CbcaShare,
+    LidarScan,
+    Message,
+    NextCellCommand,
+    RobotState,
+    RouteCommand,
+)
 
 
 def scenario_grid(scenario: Any) -> Any:
-    """The scenario's grid, built as mission.plan.plan_mission builds it for ``mps run``.
+    """The scenario's grid, built as mission.plan.plan_mission builds it for ``mps run``."""
+    return scenario_terrain_grid(scenario)[1]
+
+
+def scenario_terrain_grid(scenario: Any) -> tuple[Any, Any]:
+    """(terrain, grid) of the scenario, as mission.plan.plan_mission builds them for ``mps run``.
 
     The terrain from ``default_rng(seed)`` (sim.run_common.scenario_terrain), the grid from the
     plan's second stream of the same seed.
@@ -47,7 +65,7 @@ def scenario_grid(scenario: Any) -> Any:
 
     terrain = load_terrain(scenario, np.random.default_rng(scenario.seed))
     _, r_grid, *_ = np.random.default_rng(scenario.seed).spawn(5)
-    return build_grid(scenario, terrain, r_grid)
+    return terrain, build_grid(scenario, terrain, r_grid)
 
 
 def plan_distance(scenario: Any, grid: Any) -> Any:
@@ -78,7 +96,7 @@ class MissionBrain:
         sc = setup["scenario"]
         self.name = name
         self.run = setup["run"]
-        self.grid = scenario_grid(sc)
+        terrain, self.grid = scenario_terrain_grid(sc)
         self.legs = LegPlanner(self.grid)
         team = bid_agents(sc)
         me = next(a for a in team if a.name == name)
@@ -96,7 +114,14 @@ class MissionBrain:
         self._heartbeat_due = 0.0
         self.cbca: Any = None
         self._pending: tuple[list, list] | None = None  # (cells, milestone cells) for the next CBCA tick
-        ugvs = [a for a in sc.agents if a.kind == "ugv" and a.controller == "astar"]  # policy UGVs: outside
+        from sim.distributed.onboard_policy import OnboardPolicy, onboard_controllers
+
+        onboard = onboard_controllers(sc)
+        self.onboard: OnboardPolicy | None = None
+        if name in onboard:
+            self.onboard = OnboardPolicy(name, sc, self.grid, terrain.cell_size, setup.get("onboard"))
+        self._cell_sent: tuple[int, int] | None = None  # the last cell sent without CBCA
+        ugvs = [a for a in sc.agents if a.kind == "ugv" and (a.controller == "astar" or a.name in onboard)]
         if setup.get("cbca", True) and name in {a.name for a in ugvs} and len(ugvs) >= 2:
             from mission.distributed.cbca_agent import CbcaAgent
 
@@ -115,6 +140,8 @@ class MissionBrain:
                 tick_s=self.grid.cell_size / min(a.speed for a in ugvs),
             )
             self.period_s = self.cbca.period_s
+            if self.onboard is not None:
+                self.cbca.todo = []  # no milestones: the policy finds its tasks
         self.agreements: list[float] = []  # sim s of every agreement this agent saw
         self.state: RobotState | None = None
         self.sent: tuple[str, ...] | None = None
@@ -124,6 +151,8 @@ class MissionBrain:
     def subscriptions(self) -> list[str]:
         """The team's IACA (and CBCA) messages and its robot's state."""
         extra = [keys.cbca(self.run, "*")] if self.cbca is not None else []
+        if self.onboard is not None:
+            extra.append(keys.lidar(self.run, self.name))
         return [*self.iaca.subscriptions(), *extra, keys.robot_state(self.run, self.name)]
 
     def start(self, now: float) -> list:
@@ -140,6 +169,10 @@ class MissionBrain:
             return self._execute(now)
         if isinstance(msg, CbcaShare):
             return self.cbca.on_message(msg, now) if self.cbca is not None else []
+        if isinstance(msg, LidarScan):
+            if self.onboard is not None and msg.robot == self.name:
+                self.onboard.on_scan(msg)
+            return []
         return self.iaca.on_message(msg, now) + self._execute(now)
 
     def on_peer(self, name: str, alive: bool, now: float) -> list:
@@ -164,6 +197,8 @@ class MissionBrain:
                 self._pending = None
                 self.cbca.plan, self.cbca.todo = list(cells), list(todo)
                 self.cbca._pop_milestones()
+            if self.onboard is not None and k > self.cbca.tick:
+                self._policy_horizon()
             out += self.cbca.wake(now)
         return out + self._execute(now)
 
@@ -177,6 +212,7 @@ class MissionBrain:
             "bundle": list(self.iaca.bundle_names()),
             "routes": self.routes,
             "cbca_holds": self.cbca.holds if self.cbca is not None else None,
+            **({"policy": self.onboard.report()} if self.onboard is not None else {}),
         }
 
     # -- execution ------------------------------------------------------------------------------------
@@ -193,16 +229,65 @@ class MissionBrain:
             if math.hypot(task.position[0] - x, task.position[1] - y) <= self.tasks[task.name].radius:
                 out += self.iaca.complete(task.id, now)
         todo = tuple(t.name for t in self.iaca.route())
-        if todo == self.sent:
-            return out
-        self.sent = todo
-        self.routes += 1
-        return [*out, (keys.command(self.run, self.name), self._command(now, todo))]
+        if todo != self.sent:
+            self.sent = todo
+            self.routes += 1
+            out.append((keys.command(self.run, self.name), self._command(now, todo)))
+        elif self.onboard is not None and self.cbca is None:
+            out += self._policy_step(now)
+        return out
+
+    # -- a policy UGV (sim.distributed.onboard_policy) --------------------------------------------------
+    def _policy_route(self, here: tuple[int, int], todo: tuple[str, ...]) -> tuple[str, ...]:
+        """Give the onboard policy its approximate path from ``here`` through ``todo``; the tasks on it."""
+        assert self.onboard is not None
+        goals = [(n, self.grid.cell_of(*self.tasks[n].position)) for n in todo]
+        cells, reached, _dropped, _ = self.legs.route(here, goals) if goals else ([here], [], [], None)
+        self.onboard.set_route(cells, [(g, self.tasks[n].position) for n, g in goals if n in reached])
+        self._cell_sent = None
+        return tuple(reached)
+
+    def _policy_horizon(self) -> None:
+        """At a CBCA tick's start: the policy's next cell becomes the robot's plan once it stands in the last.
+
+        While the plan still holds cells (a committed cell not reached, or a windowed repair being
+        driven to it) the policy is not asked; a new route makes it decide anew from the robot's cell.
+        """
+        cb, ob = self.cbca, self.onboard
+        assert cb is not None and ob is not None
+        cell = _cell(cb.cell)
+        if not ob.tasks:
+            cb.plan, cb.todo = [cell], []
+            return
+        if ob.fresh or (len(cb.plan) == 1 and cb.plan[0] == cell):
+            nxt = ob.decide(cell)
+            moves = nxt is not None and max(abs(nxt[0] - cell[0]), abs(nxt[1] - cell[1])) == 1
+            cb.plan, cb.todo = ([cell, nxt] if moves else [cell]), []
+
+    def _policy_step(self, now: float) -> list:
+        """Without CBCA: the policy's next cell as a NextCellCommand, once the robot reached the last."""
+        ob, st = self.onboard, self.state
+        assert ob is not None and st is not None
+        if not ob.tasks:
+            return []
+        cell = _cell(st.cell)
+        if not ob.fresh and self._cell_sent is not None and not ob.reached(st.position, self._cell_sent):
+            return []
+        nxt = ob.decide(cell)
+        if nxt is None:
+            return []
+        self._cell_sent = nxt
+        cmd = NextCellCommand(t=now, sender=self.name, robot=self.name, tick=ob.decisions, cell=nxt)
+        return [(keys.command(self.run, self.name), cmd)]
 
     def _command(self, now: float, todo: tuple[str, ...]) -> RouteCommand:
         assert self.state is not None
         pts = [self.tasks[n].position for n in todo]
         tasks = todo
+        if self.onboard is not None:  # its policy drives it cell by cell (with or without CBCA)
+            here = _cell(self.cbca.cell if self.cbca is not None else self.state.cell)
+            reached = self._policy_route(here, todo)
+            return RouteCommand(t=now, sender=self.name, robot=self.name, waypoints=(), tasks=reached)
         if self.kind == "ugv" and self.cbca is not None:  # CBCA drives it cell by cell
             here = _cell(self.cbca.cell)
             goals = [(n, self.grid.cell_of(*self.tasks[n].position)) for n in todo]

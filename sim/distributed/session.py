@@ -150,6 +150,7 @@ class DistributedSession:
             return
         extras = self.node.summary_extras()
         summary["messages"] = extras.pop("messages")
+        summary["policy"] = extras.pop("policy")
         consensus = extras.pop("consensus")
         if consensus is not None:
             summary["consensus"] = consensus
@@ -186,14 +187,18 @@ def transport_of(scenario: Scenario) -> str:
 
 
 @contextlib.contextmanager
-def agent_processes(scenario: Scenario, out_dir: Path) -> Iterator[DistributedSession | None]:
+def agent_processes(
+    scenario: Scenario, out_dir: Path, onboard: dict[str, Any] | None = None
+) -> Iterator[DistributedSession | None]:
     """A :class:`DistributedSession` for a ``zenoh`` scenario, else None.
 
     The processes end when the block does, however it ends. ``out_dir`` is the run's folder (the
-    agents write nothing there).
+    agents write nothing there). ``onboard``: the run's sensing settings for the agents that run a
+    policy (sim.distributed.onboard_policy.onboard_setup).
     """
     if transport_of(scenario) != "zenoh":
         yield None
         return
-    with DistributedSession(scenario, brain=DEFAULT_BRAIN, extra=dict(BRAIN_SETUP)) as ds:
+    extra = {**BRAIN_SETUP, **({"onboard": onboard} if onboard is not None else {})}
+    with DistributedSession(scenario, brain=DEFAULT_BRAIN, extra=extra) as ds:
         yield ds

@@ -23,8 +23,11 @@ What the world does (docs/distributed.md "World participant"):
   tasks only. The robot's
   onboard follower (sim.follower, 50 Hz) drives it; the keep-out reflex of MissionTask (a UGV
   brakes while another stands in its lane) stays on board, as on a real robot. A UGV driven by
-  a learned policy or the GA takes the route as its approximate path: its onboard local planner
-  (MissionTask's, fed by the robot's LiDAR map in this process) picks each next cell.
+  a learned policy has it in its agent process: the world publishes its LiDAR scans
+  (``LidarScan`` on ``mps/<run>/robot/<robot>/lidar``, at the LiDAR rate, sim.distributed.scan_feed)
+  and executes its NextCellCommands. A GA-driven UGV takes the route as its approximate path: its
+  onboard local planner (MissionTask's, fed by the robot's LiDAR map in this process) picks each
+  next point.
 - **Synchronisation.** After publishing the states of a sync point (sim time t) the world waits
   until every live agent has acknowledged t (``mps/<run>/sim/ack/<agent>``, sent after its
   commands), at most ``ack_timeout_s`` wall seconds (the first point: ``startup_timeout_s``); a
@@ -122,7 +125,12 @@ class WorldParticipant(MissionTask):
         policies: dict[str, Any] | None = None,
         kill: Any = None,
     ) -> None:
-        super().__init__(plan, followers, config=mission, rng=rng, sensors=sensors, policies=policies)
+        from sim.ga_driver import GaDriver
+
+        policies = dict(policies or {})
+        onboard = {n: p for n, p in policies.items() if isinstance(p, GaDriver)}  # on board in the world
+        self.agent_policies = {n: p for n, p in policies.items() if n not in onboard}  # in their agents
+        super().__init__(plan, followers, config=mission, rng=rng, sensors=sensors, policies=onboard)
         self.kill = kill  # kill(agent): SIGKILL its process (agents.fail_at_s); None: brake only
         self.killed: dict[str, float] = {}
         self._kill_wall: dict[str, float] = {}
@@ -156,6 +164,8 @@ class WorldParticipant(MissionTask):
         self.consensus: dict[str, dict] = {}  # agent -> its brain's consensus figures
         self.first_bundles: dict[str, list[str]] = {}
         self._orphan_since: float | None = None
+        self.scans_sent = 0
+        self.scan_bytes = 0  # the largest LidarScan message sent (bytes)
         keys = plane.keys
         plane.on(keys.ack("*"), lambda a, m: self._post("ack", a, m))
         plane.transport.subscribe(keys.cmd("*"), self._on_command)
@@ -318,12 +328,13 @@ class WorldParticipant(MissionTask):
             if self._acks.get(n, -1.0) >= t_now:
                 self._last_ack_t[n] = world.time_s
         self.sync_points += 1
-        # each agent's latest command, applied in the order of the agents' names
-        latest: dict[str, Any] = {}
+        # each agent's latest command of each kind (its route, then its next cell), in the order of
+        # the agents' names
+        latest: dict[tuple[str, bool], Any] = {}
         for _kind, agent, msg in inbox:
-            latest[agent] = msg
-        for agent in sorted(latest):
-            self._apply(world, agent, latest[agent])
+            latest[agent, isinstance(msg, NextCellCommand)] = msg
+        for key in sorted(latest):
+            self._apply(world, key[0], latest[key])
         self._handle_lost(world)
 
     def _check_cells(self, world: World) -> None:
@@ -397,6 +408,17 @@ class WorldParticipant(MissionTask):
             self._brake(world, name)
             st.paused_route = None
         self._emit(world.time_s, "path", {"agent": name, "xy": st.route_xy})
+
+    def on_scan(self, world: World, name: str, scan: Any) -> None:
+        """A LiDAR scan of ``name`` (sim.mission_logs.LidarLog): published when its agent runs its policy."""
+        if name in self.agent_policies and name in self._alive and not self.agents[name].failed:
+            from mission.distributed import keys
+            from sim.distributed.scan_feed import scan_message
+
+            payload = encode(scan_message(scan, world.time_s))
+            self.plane.transport.publish(keys.lidar(self.plane.keys.run, name), payload)
+            self.scans_sent += 1
+            self.scan_bytes = max(self.scan_bytes, len(payload))
 
     def _brake(self, world: World, name: str) -> None:
         f = self.followers[name]
@@ -492,7 +514,19 @@ class WorldParticipant(MissionTask):
         if self.consensus:
             times = [float(c["time_s"]) for c in self.consensus.values() if c.get("time_s") is not None]
             consensus = {"time_s": max(times) if times else None, "agents": dict(self.consensus)}
+        policy = {"decisions": 0, "overrides": 0}
+        for c in self.consensus.values():
+            for k in policy:
+                policy[k] += int((c.get("policy") or {}).get(k, 0))
         return {
+            "policy": {
+                "agents": {n: p.name for n, p in {**self.policies, **self.agent_policies}.items()},
+                "decisions": policy["decisions"] + self.policy_decisions,
+                "overrides": policy["overrides"] + self.policy_overrides,
+                "in_agents": sorted(self.agent_policies),
+                "scans_sent": self.scans_sent,
+                "scan_bytes": self.scan_bytes,
+            },
             "messages": {**totals, "agents": dict(self.traffic)},
             "consensus": consensus,
             "allocation": {n: b for n, b in self.first_bundles.items() if b} if self.first_bundles else None,
