@@ -147,6 +147,29 @@ def policy_cell(
     return PolicyChoice(nxt, action, False, nxt)
 
 
+def ga_point(
+    driver: GaDriver,
+    sensor: Any,
+    grid: Any,
+    cfg: Any,
+    cell: Cell,
+    xy: tuple[float, float],
+    route: tuple[list[Cell], list[tuple[float, float]]],
+    goal: tuple[float, float],
+    rng: np.random.Generator,
+) -> tuple[float, float]:
+    """The GA local planner's next point (metres) from ``xy`` in ``cell`` (sim.ga_driver.GaDriver.step).
+
+    ``route``: the approximate path's cells and their (x, y) points; the GA follows its remainder
+    from the point after the one nearest the robot, over the sensed sector taus (obstacles read 0).
+    """
+    cells, pts = route
+    tau8 = np.maximum(sensed_tau8(sensor, cell, grid.blocked, cfg.unknown_tau), 0.0)
+    k = path_progress(cells, cell)
+    path = np.array([xy, *pts[k + 1 :]] if k + 1 < len(pts) else [xy, pts[-1]])
+    return driver.step(xy, path, tau8, grid, goal, rng)
+
+
 class PolicyDriving(MissionParts):
     """The policy steps of :class:`sim.mission_task.MissionTask` (below: the state it adds)."""
 
@@ -176,14 +199,11 @@ class PolicyDriving(MissionParts):
         cell = self._cell_here(world, name)
         driver = self.policies[name]
         if isinstance(driver, GaDriver):
-            tau8 = np.maximum(self._tau8(name, cell), 0.0)  # the GA reads obstacles as tau 0
             st = self.agents[name]
-            k = self._progress(name, cell)
-            path = np.array(
-                [(x, y), *st.route_xy[k + 1 :]] if k + 1 < len(st.route_xy) else [(x, y), st.route_xy[-1]]
-            )
+            route = (st.route_cells, st.route_xy)
             goal = self.tasks[st.bundle[0]].position
-            tx, ty = driver.step((x, y), path, tau8, self.grid, goal, self.rng)
+            sensor = self.sensors[name]
+            tx, ty = ga_point(driver, sensor, self.grid, self.cfg, cell, (x, y), route, goal, self.rng)
             self.policy_decisions += 1
             self.policy_target[name] = (tx, ty)
             self.followers[name].set_route([(tx, ty)])

@@ -96,3 +96,21 @@ def test_two_a2c_ugvs_crossing_in_their_agent_processes_never_meet(tmp_path):
     assert dist["same_cell"] == [] and dist["done_twice"] == []
     assert all(a["collisions"] == 0 for a in s["agents"].values())
     assert s["min_ugv_separation_m"] > 1.0  # never within one cell of each other
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="agent processes")
+def test_a_ga_ugv_plans_in_its_agent_process(tmp_path):
+    """The GA local planner (sim.mission_policy.ga_point) runs in the agent; the world sends scans only."""
+    from test_distributed_run import TEAM
+
+    from mission.scenario import parse_scenario
+    from sim.episode import RunOptions, run_mission
+
+    text = TEAM.format(comm='transport = "zenoh"', fail='controller = "ga"')
+    s = run_mission(parse_scenario(text), tmp_path, RunOptions(render=False, quiet=True))
+    assert s["success"], s["stop_reason"]
+    assert s["tasks_completed"] == s["tasks_total"] and s["distributed"]["done_twice"] == []
+    pol = s["policy"]
+    assert pol["agents"] == {"ugv1": "ga"} and pol["in_agents"] == ["ugv1"]
+    assert pol["decisions"] >= 20 and pol["scans_sent"] > 50  # its GA steps, from the scans the world sent
+    assert s["consensus"]["agents"]["ugv1"]["policy"]["decisions"] == pol["decisions"]

@@ -26,8 +26,9 @@ A mission.distributed.node.Brain (what sim.distributed.agent_node runs in each a
   so a conflict is repaired by the windowed planner or held as for an A* UGV (sim.mission_policy's
   in-process rule), and the policy is asked again once the robot stands in the cell it committed
   to. Without CBCA (a lone UGV, or ``cbca`` off) the brain sends the policy's cells as
-  NextCellCommands itself, each once the robot is within ``policy_reach_m`` of the last. GA UGVs
-  stay outside CBCA, their local planner on board in the world (sim.distributed.world_node).
+  NextCellCommands itself, each once the robot is within ``policy_reach_m`` of the last. A GA UGV's
+  local planner runs here too (its points go as one-point RouteCommands); it stays outside CBCA,
+  as in process.
 - The agent builds its grid itself from the scenario (mission.plan.load_terrain / build_grid with
   the scenario's seed), as every robot loaded with the same mission file would.
 """
@@ -120,8 +121,10 @@ class MissionBrain:
         self.onboard: OnboardPolicy | None = None
         if name in onboard:
             self.onboard = OnboardPolicy(name, sc, self.grid, terrain.cell_size, setup.get("onboard"))
-        self._cell_sent: tuple[int, int] | None = None  # the last cell sent without CBCA
-        ugvs = [a for a in sc.agents if a.kind == "ugv" and (a.controller == "astar" or a.name in onboard)]
+        self._target: tuple[float, float] | None = None  # the last cell centre / GA point sent without CBCA
+        self._route_tasks: tuple[str, ...] = ()  # the tasks on the policy's approximate path
+        in_cbca = {n for n, c in onboard.items() if c != "ga"}  # the GA steers to points: outside CBCA
+        ugvs = [a for a in sc.agents if a.kind == "ugv" and (a.controller == "astar" or a.name in in_cbca)]
         if setup.get("cbca", True) and name in {a.name for a in ugvs} and len(ugvs) >= 2:
             from mission.distributed.cbca_agent import CbcaAgent
 
@@ -244,8 +247,9 @@ class MissionBrain:
         goals = [(n, self.grid.cell_of(*self.tasks[n].position)) for n in todo]
         cells, reached, _dropped, _ = self.legs.route(here, goals) if goals else ([here], [], [], None)
         self.onboard.set_route(cells, [(g, self.tasks[n].position) for n, g in goals if n in reached])
-        self._cell_sent = None
-        return tuple(reached)
+        self._target = None
+        self._route_tasks = tuple(reached)
+        return self._route_tasks
 
     def _policy_horizon(self) -> None:
         """At a CBCA tick's start: the policy's next cell becomes the robot's plan once it stands in the last.
@@ -265,20 +269,34 @@ class MissionBrain:
             cb.plan, cb.todo = ([cell, nxt] if moves else [cell]), []
 
     def _policy_step(self, now: float) -> list:
-        """Without CBCA: the policy's next cell as a NextCellCommand, once the robot reached the last."""
+        """Without CBCA: the policy's next cell, or the GA's next point, once the robot reached the last.
+
+        A cell goes as a NextCellCommand, a GA point as a one-point RouteCommand with the route's
+        tasks; "reached" is within ``policy_reach_m`` (as in process).
+        """
+        from mission.grid import center_of
+
         ob, st = self.onboard, self.state
         assert ob is not None and st is not None
         if not ob.tasks:
             return []
-        cell = _cell(st.cell)
-        if not ob.fresh and self._cell_sent is not None and not ob.reached(st.position, self._cell_sent):
+        if not ob.fresh and self._target is not None and not ob.reached(st.position, self._target):
             return []
+        cell, key = _cell(st.cell), keys.command(self.run, self.name)
+        if ob.is_ga:
+            pt = ob.point(cell, (float(st.position[0]), float(st.position[1])))
+            if pt is None:
+                return []
+            self._target = (float(pt[0]), float(pt[1]))
+            cmd = RouteCommand(
+                t=now, sender=self.name, robot=self.name, waypoints=(self._target,), tasks=self._route_tasks
+            )
+            return [(key, cmd)]
         nxt = ob.decide(cell)
         if nxt is None:
             return []
-        self._cell_sent = nxt
-        cmd = NextCellCommand(t=now, sender=self.name, robot=self.name, tick=ob.decisions, cell=nxt)
-        return [(keys.command(self.run, self.name), cmd)]
+        self._target = center_of(nxt[0], nxt[1], self.grid.cell_size)
+        return [(key, NextCellCommand(t=now, sender=self.name, robot=self.name, tick=ob.decisions, cell=nxt))]
 
     def _command(self, now: float, todo: tuple[str, ...]) -> RouteCommand:
         assert self.state is not None

@@ -1,9 +1,9 @@
 """A policy UGV's onboard planner in its agent process: LiDAR scans -> local map -> policy -> next cell.
 
-In a distributed run (docs/distributed.md "Policy UGVs in their agent process") the world publishes
-the scans of every UGV driven by a learned policy (``LidarScan`` on ``robot/<name>/lidar``,
-sim.distributed.scan_feed), and the UGV's agent process (sim.distributed.mission_brain) holds an
-:class:`OnboardPolicy`:
+In a distributed run (docs/distributed.md "Policy and GA UGVs in their agent process") the world
+publishes the scans of every UGV driven by a learned policy or the GA (``LidarScan`` on
+``robot/<name>/lidar``, sim.distributed.scan_feed), and the UGV's agent process
+(sim.distributed.mission_brain) holds an :class:`OnboardPolicy`:
 
 - **Local map.** Each scan goes into a sim.sensed_map.SensedMap of ``local_map_cells`` square cells
   of the terrain's size with the run's fuzzy model (:func:`sim.sensed_map.sensing_model`): the map
@@ -15,6 +15,9 @@ sim.distributed.scan_feed), and the UGV's agent process (sim.distributed.mission
   path's next cell for a blocked or off-grid choice.
 - The brain puts that cell into its CbcaAgent as the robot's horizon (inside CBCA over messages), or
   sends it as a ``NextCellCommand`` itself when no CBCA runs; the world only executes the cells.
+- **GA** (``controller = "ga"``): :meth:`OnboardPolicy.point` is the GA local planner's next point
+  (sim.mission_policy.ga_point, as in process), from the agent's own seeded Generator; the brain
+  sends it as a one-point RouteCommand. As in process the GA UGV is outside CBCA.
 
 API::
 
@@ -22,6 +25,7 @@ API::
     onboard.on_scan(msg)                       # a LidarScan of its robot
     onboard.set_route(cells, tasks)            # approximate path, [(task cell, (x, y) m), ...]
     onboard.decide(cell) -> cell | None        # None: nothing left to do
+    onboard.point(cell, xy) -> (x, y) | None   # the GA's next point
 """
 
 from __future__ import annotations
@@ -48,15 +52,14 @@ def onboard_setup(opts: Any) -> dict[str, Any]:
 
 
 def onboard_controllers(scenario: Any) -> dict[str, str]:
-    """UGV name -> learned-policy controller of the UGVs whose policy runs in their agent process.
+    """UGV name -> controller of the UGVs whose local planner runs in their agent process.
 
-    Every controller that reads the sensed tau (mission.names.sensing_controllers) but the GA, whose
-    local planner steers to points, not cells (it stays on board in the world, as in process it stays
-    outside CBCA).
+    Every controller that reads the sensed tau (mission.names.sensing_controllers): the learned
+    policies and the GA.
     """
     from mission.names import sensing_controllers
 
-    sensed = set(sensing_controllers()) - {"ga"}
+    sensed = set(sensing_controllers())
     return {a.name: a.controller for a in scenario.agents if a.kind == "ugv" and a.controller in sensed}
 
 
@@ -66,14 +69,21 @@ class OnboardPolicy:
     def __init__(
         self, name: str, scenario: Any, grid: Any, terrain_cell_m: float, setup: dict[str, Any] | None = None
     ) -> None:
+        import zlib
+
+        import numpy as np
+
         from policies.policy import load_policy
+        from sim.ga_driver import GaDriver
 
         opts = {**ONBOARD_DEFAULTS, **(setup or {})}
         agent = next(a for a in scenario.agents if a.name == name)
         self.name = name
         self.grid = grid
         self.cfg: MissionConfig = opts["mission"] or MissionConfig()
-        self.driver = load_policy(agent.controller)
+        self.is_ga = agent.controller == "ga"
+        self.driver: Any = GaDriver() if self.is_ga else load_policy(agent.controller)
+        self.rng = np.random.default_rng([int(scenario.seed), zlib.crc32(name.encode())])  # the GA's draws
         n = int(opts["local_map_cells"])
         self.sensed = SensedMap(
             (n, n), float(terrain_cell_m), (float(agent.start[0]), float(agent.start[1])),
@@ -114,12 +124,22 @@ class OnboardPolicy:
         self.overrides += int(choice.fallback)
         return choice.cell
 
-    def reached(self, position: tuple[float, ...], cell: Cell) -> bool:
-        """Whether the robot at ``position`` (m) is within ``policy_reach_m`` of ``cell``'s centre."""
+    def point(self, cell: Cell, xy: tuple[float, float]) -> tuple[float, float] | None:
+        """The GA's next point (x, y) m from ``xy`` in ``cell``, or None when no task is left."""
         from mission.grid import center_of
+        from sim.mission_policy import ga_point
 
-        cx, cy = center_of(cell[0], cell[1], self.grid.cell_size)
-        return math.hypot(position[0] - cx, position[1] - cy) <= self.cfg.policy_reach_m
+        self.fresh = False
+        if not self.tasks or not self.route:
+            return None
+        pts = [center_of(r, c, self.grid.cell_size) for r, c in self.route]
+        self.decisions += 1
+        route, goal = (self.route, pts), self.tasks[0][1]
+        return ga_point(self.driver, self.sensed, self.grid, self.cfg, cell, xy, route, goal, self.rng)
+
+    def reached(self, position: tuple[float, ...], target: tuple[float, float]) -> bool:
+        """Whether the robot at ``position`` (m) is within ``policy_reach_m`` of ``target`` (x, y m)."""
+        return math.hypot(position[0] - target[0], position[1] - target[1]) <= self.cfg.policy_reach_m
 
     def report(self) -> dict[str, int]:
         """For summary.json: its decisions and the blocked/off-grid choices overridden."""

@@ -23,11 +23,10 @@ What the world does (docs/distributed.md "World participant"):
   tasks only. The robot's
   onboard follower (sim.follower, 50 Hz) drives it; the keep-out reflex of MissionTask (a UGV
   brakes while another stands in its lane) stays on board, as on a real robot. A UGV driven by
-  a learned policy has it in its agent process: the world publishes its LiDAR scans
-  (``LidarScan`` on ``mps/<run>/robot/<robot>/lidar``, at the LiDAR rate, sim.distributed.scan_feed)
-  and executes its NextCellCommands. A GA-driven UGV takes the route as its approximate path: its
-  onboard local planner (MissionTask's, fed by the robot's LiDAR map in this process) picks each
-  next point.
+  a learned policy or the GA has its local planner in its agent process
+  (sim.distributed.onboard_policy): the world publishes its LiDAR scans (``LidarScan`` on
+  ``mps/<run>/robot/<robot>/lidar``, at the LiDAR rate, sim.distributed.scan_feed) and executes
+  what comes back (a policy's NextCellCommands, the GA's one-point routes).
 - **Synchronisation.** After publishing the states of a sync point (sim time t) the world waits
   until every live agent has acknowledged t (``mps/<run>/sim/ack/<agent>``, sent after its
   commands), at most ``ack_timeout_s`` wall seconds (the first point: ``startup_timeout_s``); a
@@ -125,12 +124,8 @@ class WorldParticipant(MissionTask):
         policies: dict[str, Any] | None = None,
         kill: Any = None,
     ) -> None:
-        from sim.ga_driver import GaDriver
-
-        policies = dict(policies or {})
-        onboard = {n: p for n, p in policies.items() if isinstance(p, GaDriver)}  # on board in the world
-        self.agent_policies = {n: p for n, p in policies.items() if n not in onboard}  # in their agents
-        super().__init__(plan, followers, config=mission, rng=rng, sensors=sensors, policies=onboard)
+        self.agent_policies = dict(policies or {})  # each runs in its agent process, not here
+        super().__init__(plan, followers, config=mission, rng=rng, sensors=sensors, policies={})
         self.kill = kill  # kill(agent): SIGKILL its process (agents.fail_at_s); None: brake only
         self.killed: dict[str, float] = {}
         self._kill_wall: dict[str, float] = {}
@@ -275,10 +270,7 @@ class WorldParticipant(MissionTask):
         self._lose(world, name, why)
 
     def _agent_step(self, world: World, name: str, pose: Any) -> None:
-        st = self.agents[name]
         self._referee(world, name, pose)
-        if name in self.policies and st.bundle and not st.safety:  # its onboard local planner
-            self._policy_move(world, name, pose)
 
     def _on_tick(self, world: World, t: float) -> None:
         self._ticks += 1
@@ -373,9 +365,6 @@ class WorldParticipant(MissionTask):
                 return  # already on its way there
             self._cell_target[name] = target
             xy = [target]
-        if name in self.policies and isinstance(cmd, RouteCommand):
-            self._policy_route(world, name, xy)
-            return
         if not xy:
             self._brake(world, name)
             st.paused_route = None
@@ -387,27 +376,6 @@ class WorldParticipant(MissionTask):
             pos = world.pose(name).position
             st.route_xy = [(float(pos[0]), float(pos[1])), *xy]
             self._emit(world.time_s, "path", {"agent": name, "xy": st.route_xy})
-
-    def _policy_route(self, world: World, name: str, xy: list[tuple[float, float]]) -> None:
-        """A policy UGV's route is its approximate path: the onboard policy picks each next cell.
-
-        (Fig. 3.19, as in MissionTask: subgoals on the path, moves from the policy and the
-        robot's own LiDAR map; sim.mission_policy.PolicyDriving._policy_move.)
-        """
-        st = self.agents[name]
-        cells = [self._cell_here(world, name)]
-        for x, y in xy:
-            rc = self.grid.cell_of(x, y)
-            if rc != cells[-1]:
-                cells.append(rc)
-        st.route_cells = cells
-        st.route_xy = [center_of(r, c, self.grid.cell_size) for r, c in cells]
-        self.policy_target[name] = None
-        st.repair = False
-        if not st.bundle:
-            self._brake(world, name)
-            st.paused_route = None
-        self._emit(world.time_s, "path", {"agent": name, "xy": st.route_xy})
 
     def on_scan(self, world: World, name: str, scan: Any) -> None:
         """A LiDAR scan of ``name`` (sim.mission_logs.LidarLog): published when its agent runs its policy."""
@@ -520,9 +488,9 @@ class WorldParticipant(MissionTask):
                 policy[k] += int((c.get("policy") or {}).get(k, 0))
         return {
             "policy": {
-                "agents": {n: p.name for n, p in {**self.policies, **self.agent_policies}.items()},
-                "decisions": policy["decisions"] + self.policy_decisions,
-                "overrides": policy["overrides"] + self.policy_overrides,
+                "agents": {n: p.name for n, p in self.agent_policies.items()},
+                "decisions": policy["decisions"],
+                "overrides": policy["overrides"],
                 "in_agents": sorted(self.agent_policies),
                 "scans_sent": self.scans_sent,
                 "scan_bytes": self.scan_bytes,
