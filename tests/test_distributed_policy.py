@@ -95,7 +95,9 @@ def test_two_a2c_ugvs_crossing_in_their_agent_processes_never_meet(tmp_path):
     assert all(cons[n]["cbca_holds"] is not None for n in ("ugv_w", "ugv_n"))  # both in CBCA
     assert dist["same_cell"] == [] and dist["done_twice"] == []
     assert all(a["collisions"] == 0 for a in s["agents"].values())
-    assert s["min_ugv_separation_m"] > 1.0  # never within one cell of each other
+    # never in one cell (sync points above) and never closer than neighbours in two cells: 1.11 m
+    # measured; with CBCA off (only the keep-out reflex) the same crossing came within 0.59 m
+    assert s["min_ugv_separation_m"] > 0.8
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="agent processes")
