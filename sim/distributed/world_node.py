@@ -23,8 +23,10 @@ What the world does (docs/distributed.md "World participant"):
   tasks only. The robot's
   onboard follower (sim.follower, 50 Hz) drives it; the keep-out reflex of MissionTask (a UGV
   brakes while another stands in its lane) stays on board, as on a real robot. A UGV driven by
-  a learned policy or the GA takes the route as its approximate path: its onboard local planner
-  (MissionTask's, fed by the robot's LiDAR map in this process) picks each next cell.
+  a learned policy or the GA has its local planner in its agent process
+  (sim.distributed.onboard_policy): the world publishes its LiDAR scans (``LidarScan`` on
+  ``mps/<run>/robot/<robot>/lidar``, at the LiDAR rate, sim.distributed.scan_feed) and executes
+  what comes back (a policy's NextCellCommands, the GA's one-point routes).
 - **Synchronisation.** After publishing the states of a sync point (sim time t) the world waits
   until every live agent has acknowledged t (``mps/<run>/sim/ack/<agent>``, sent after its
   commands), at most ``ack_timeout_s`` wall seconds (the first point: ``startup_timeout_s``); a
@@ -122,7 +124,8 @@ class WorldParticipant(MissionTask):
         policies: dict[str, Any] | None = None,
         kill: Any = None,
     ) -> None:
-        super().__init__(plan, followers, config=mission, rng=rng, sensors=sensors, policies=policies)
+        self.agent_policies = dict(policies or {})  # each runs in its agent process, not here
+        super().__init__(plan, followers, config=mission, rng=rng, sensors=sensors, policies={})
         self.kill = kill  # kill(agent): SIGKILL its process (agents.fail_at_s); None: brake only
         self.killed: dict[str, float] = {}
         self._kill_wall: dict[str, float] = {}
@@ -156,6 +159,8 @@ class WorldParticipant(MissionTask):
         self.consensus: dict[str, dict] = {}  # agent -> its brain's consensus figures
         self.first_bundles: dict[str, list[str]] = {}
         self._orphan_since: float | None = None
+        self.scans_sent = 0
+        self.scan_bytes = 0  # the largest LidarScan message sent (bytes)
         keys = plane.keys
         plane.on(keys.ack("*"), lambda a, m: self._post("ack", a, m))
         plane.transport.subscribe(keys.cmd("*"), self._on_command)
@@ -265,10 +270,7 @@ class WorldParticipant(MissionTask):
         self._lose(world, name, why)
 
     def _agent_step(self, world: World, name: str, pose: Any) -> None:
-        st = self.agents[name]
         self._referee(world, name, pose)
-        if name in self.policies and st.bundle and not st.safety:  # its onboard local planner
-            self._policy_move(world, name, pose)
 
     def _on_tick(self, world: World, t: float) -> None:
         self._ticks += 1
@@ -318,12 +320,13 @@ class WorldParticipant(MissionTask):
             if self._acks.get(n, -1.0) >= t_now:
                 self._last_ack_t[n] = world.time_s
         self.sync_points += 1
-        # each agent's latest command, applied in the order of the agents' names
-        latest: dict[str, Any] = {}
+        # each agent's latest command of each kind (its route, then its next cell), in the order of
+        # the agents' names
+        latest: dict[tuple[str, bool], Any] = {}
         for _kind, agent, msg in inbox:
-            latest[agent] = msg
-        for agent in sorted(latest):
-            self._apply(world, agent, latest[agent])
+            latest[agent, isinstance(msg, NextCellCommand)] = msg
+        for key in sorted(latest):
+            self._apply(world, key[0], latest[key])
         self._handle_lost(world)
 
     def _check_cells(self, world: World) -> None:
@@ -362,9 +365,6 @@ class WorldParticipant(MissionTask):
                 return  # already on its way there
             self._cell_target[name] = target
             xy = [target]
-        if name in self.policies and isinstance(cmd, RouteCommand):
-            self._policy_route(world, name, xy)
-            return
         if not xy:
             self._brake(world, name)
             st.paused_route = None
@@ -377,26 +377,16 @@ class WorldParticipant(MissionTask):
             st.route_xy = [(float(pos[0]), float(pos[1])), *xy]
             self._emit(world.time_s, "path", {"agent": name, "xy": st.route_xy})
 
-    def _policy_route(self, world: World, name: str, xy: list[tuple[float, float]]) -> None:
-        """A policy UGV's route is its approximate path: the onboard policy picks each next cell.
+    def on_scan(self, world: World, name: str, scan: Any) -> None:
+        """A LiDAR scan of ``name`` (sim.mission_logs.LidarLog): published when its agent runs its policy."""
+        if name in self.agent_policies and name in self._alive and not self.agents[name].failed:
+            from mission.distributed import keys
+            from sim.distributed.scan_feed import scan_message
 
-        (Fig. 3.19, as in MissionTask: subgoals on the path, moves from the policy and the
-        robot's own LiDAR map; sim.mission_policy.PolicyDriving._policy_move.)
-        """
-        st = self.agents[name]
-        cells = [self._cell_here(world, name)]
-        for x, y in xy:
-            rc = self.grid.cell_of(x, y)
-            if rc != cells[-1]:
-                cells.append(rc)
-        st.route_cells = cells
-        st.route_xy = [center_of(r, c, self.grid.cell_size) for r, c in cells]
-        self.policy_target[name] = None
-        st.repair = False
-        if not st.bundle:
-            self._brake(world, name)
-            st.paused_route = None
-        self._emit(world.time_s, "path", {"agent": name, "xy": st.route_xy})
+            payload = encode(scan_message(scan, world.time_s))
+            self.plane.transport.publish(keys.lidar(self.plane.keys.run, name), payload)
+            self.scans_sent += 1
+            self.scan_bytes = max(self.scan_bytes, len(payload))
 
     def _brake(self, world: World, name: str) -> None:
         f = self.followers[name]
@@ -492,7 +482,19 @@ class WorldParticipant(MissionTask):
         if self.consensus:
             times = [float(c["time_s"]) for c in self.consensus.values() if c.get("time_s") is not None]
             consensus = {"time_s": max(times) if times else None, "agents": dict(self.consensus)}
+        policy = {"decisions": 0, "overrides": 0}
+        for c in self.consensus.values():
+            for k in policy:
+                policy[k] += int((c.get("policy") or {}).get(k, 0))
         return {
+            "policy": {
+                "agents": {n: p.name for n, p in self.agent_policies.items()},
+                "decisions": policy["decisions"],
+                "overrides": policy["overrides"],
+                "in_agents": sorted(self.agent_policies),
+                "scans_sent": self.scans_sent,
+                "scan_bytes": self.scan_bytes,
+            },
             "messages": {**totals, "agents": dict(self.traffic)},
             "consensus": consensus,
             "allocation": {n: b for n, b in self.first_bundles.items() if b} if self.first_bundles else None,
