@@ -8,8 +8,11 @@ Everything that reads or drives the physics goes through a ``World`` (no module 
 up by name; their MJCF parts are ``<robot>/<part>`` (models.scene). ``step_control`` advances one control
 period (``rates.control_substeps`` physics steps with the controls held) and then checks the state: a
 non-finite or runaway velocity, or any MuJoCo warning (bad qpos/qvel/qacc/ctrl, contact or constraint
-buffer full), raises ``PhysicsError`` naming the body, the robot and the sim time. MuJoCo's auto-reset on
-bad values is disabled so that a divergence is reported rather than silently rewound.
+buffer full), raises ``PhysicsError`` naming the body, the robot and the sim time. MuJoCo's auto-reset
+stays on: a bad qpos/qvel/qacc is rewound to the model's start state *before* the next collision pass
+(mujoco 4.1 segfaults in the heightfield collider on a NaN pose), and the warning it raises is reported
+after the tick, with the tick replayed from its start to name where the divergence began. Nothing is
+rewound silently.
 
 Contact culling (speed, not physics): before each tick, a UAV whose lowest point is more than
 ``SceneOptions.airborne_clearance_m`` (plus two ticks of travel) above the highest ground near it stops
@@ -73,6 +76,13 @@ _FATAL_WARNINGS = (  # in the order the error message names them (dof-indexed on
     mujoco.mjtWarning.mjWARN_BADCTRL,
     mujoco.mjtWarning.mjWARN_CONTACTFULL,
     mujoco.mjtWarning.mjWARN_CNSTRFULL,
+)
+
+
+_RESET_WARNINGS = (  # the warnings whose bad value makes MuJoCo's auto-reset rewind the data
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
 )
 
 
@@ -276,7 +286,8 @@ class World:
                 f"model timestep {model.opt.timestep} s differs from rates.physics_dt {rates.physics_dt} s",
                 field="rates.physics_dt",
             )
-        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+        # auto-reset on (MuJoCo's default): a NaN never reaches the collider; check() reports the reset
+        model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
         self._robots: dict[str, _Robot] = {}
         for p in placements:
             self._robots[p.name] = self._resolve(p)
@@ -538,6 +549,7 @@ class World:
             self._cull.update()
         mujoco.mj_getState(m, d, self._tick_start, self._state_sig)
         n = self.rates.control_substeps
+        t_min = d.time + (n - 0.5) * self.rates.physics_dt  # less at the end: an auto-reset rewound time
         opt = self._opt
         flags = opt.disableflags
         if on_physics_step is not None:
@@ -558,6 +570,8 @@ class World:
         else:
             mujoco.mj_step(m, d, n)
         try:
+            if d.time < t_min:
+                raise PhysicsError(f"physics diverged: MuJoCo reset the state ({self._reset_label()})")
             self.check()
         except PhysicsError as exc:
             where = self._replay_to_first_bad()
@@ -574,11 +588,24 @@ class World:
         if where is not None:
             return f"non-finite state at {where} before the step"
         for _ in range(self.rates.control_substeps):
+            t = d.time
             mujoco.mj_step(m, d)
+            if d.time < t:  # reset inside the step (a bad acceleration): MuJoCo's own index names it
+                return f"first non-finite state at {self._reset_label()}"
             where = self._locate_nonfinite()
             if where is not None:
                 return f"first non-finite state at {where}"
         return None
+
+    def _reset_label(self) -> str:
+        """Where MuJoCo's last auto-reset found its bad value (from its warning's index)."""
+        for w in _RESET_WARNINGS:
+            if self._warn_number[int(w)]:
+                info = int(self.data.warning.lastinfo[int(w)])
+                bad_qpos = w == mujoco.mjtWarning.mjWARN_BADQPOS
+                label = self._qpos_label(info) if bad_qpos else self._dof_label(info)
+                return f"{label} ({mujoco.mjtWarning(int(w)).name})"
+        return "an unknown body"
 
     def reset(self) -> None:
         """Back to the start poses (the scene's rest poses), zero controls, time 0."""

@@ -131,6 +131,21 @@ def test_nan_state_raises_physics_error_naming_the_body(world):
         world.step_control()
 
 
+def test_nan_state_on_the_heightfield_raises_every_time_instead_of_rewinding_silently(rng):
+    # MuJoCo's auto-reset rewinds a bad state before it reaches the heightfield collider (4.1 crashes
+    # there on a NaN pose); the rewind must still raise, also when the same warning was seen before
+    w = World.build(procedural(30, 30, 1.0, rng=rng, relief_m=2.0), TEAM)
+    w.step_control()
+    dof = w.model.jnt_dofadr[w.model.joint("ugv1/root/").id]
+    for _ in range(2):
+        w.data.qvel[dof + 2] = np.nan
+        with pytest.raises(PhysicsError, match=r"ugv1.*before the step"):
+            w.step_control()
+    w.reset()
+    w.step_control()  # a reset world steps on
+    assert np.isfinite(w.data.qpos).all()
+
+
 def test_runaway_raises_physics_error_naming_the_body(world):
     world.data.xfrc_applied[world.base_body("uav1")] = [0.0, 0.0, 1e9, 0.0, 0.0, 0.0]
     with pytest.raises(PhysicsError, match="uav1"):
