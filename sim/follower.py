@@ -80,9 +80,17 @@ class GroundProbe:
         if self.h is None:
             return ground_height(self.terrain, x, y)
         c, rows, cols, h = self.cell, self.rows, self.cols, self.h
-        fx = min(max(x / c - 0.5, 0.0), cols - 1.0)
-        fy = min(max(y / c - 0.5, 0.0), rows - 1.0)
-        c0, r0 = min(int(fx), cols - 2), min(int(fy), rows - 2)
+        # the clamps of ground_height, without the min/max calls (three probes per UAV per tick)
+        fx, fy, hx, hy = x / c - 0.5, y / c - 0.5, cols - 1.0, rows - 1.0
+        fx = 0.0 if fx < 0.0 else fx
+        fx = hx if fx > hx else fx
+        fy = 0.0 if fy < 0.0 else fy
+        fy = hy if fy > hy else fy
+        c0, r0 = int(fx), int(fy)
+        if c0 > cols - 2:
+            c0 = cols - 2
+        if r0 > rows - 2:
+            r0 = rows - 2
         tx, ty = fx - c0, fy - r0
         a, b = h[r0], h[r0 + 1]
         return (a[c0] * (1 - tx) + a[c0 + 1] * tx) * (1 - ty) + (b[c0] * (1 - tx) + b[c0 + 1] * tx) * ty
@@ -296,11 +304,14 @@ class UgvFollower(Follower):
             # the yaw loop's traction priority slows the turn while the robot cannot hold its place.
             px, py = self._pivot_xy
             back = (px - x) * math.cos(yaw) + (py - y) * math.sin(yaw)
-            v_target = max(-_PIVOT_HOLD_MPS, min(_PIVOT_HOLD_MPS, _PIVOT_HOLD_GAIN * back))
+            v_target = _PIVOT_HOLD_GAIN * back
+            v_target = _PIVOT_HOLD_MPS if _PIVOT_HOLD_MPS < v_target else v_target
+            v_target = v_target if v_target > -_PIVOT_HOLD_MPS else -_PIVOT_HOLD_MPS
             if self._full_pivot:
                 v_target = 0.0
         else:
-            v_target = max(cmd.speed, min(0.15, v_max))  # creep: never stall short of the goal
+            creep = v_max if v_max < 0.15 else 0.15
+            v_target = creep if creep > cmd.speed else cmd.speed  # creep: never stall short of the goal
         dv = v_target - self._v
         lo, hi = -cfg.max_decel_mps2 * self.dt, cfg.max_accel_mps2 * self.dt
         self._v += lo if dv < lo else hi if dv > hi else dv
@@ -308,7 +319,9 @@ class UgvFollower(Follower):
         if turning:
             w_ref = cmd.yaw_rate
         else:  # keep the pursuit curvature at the speed actually commanded
-            w_ref = max(-cfg.max_yaw_rate, min(cfg.max_yaw_rate, cmd.curvature * v))
+            w_ref, w_max = cmd.curvature * v, cfg.max_yaw_rate
+            w_ref = w_max if w_max < w_ref else w_ref
+            w_ref = w_ref if w_ref > -w_max else -w_max
         if turning != self._turning:  # a new mode starts with a clean yaw integrator
             self.steer.reset()
             self._turning = turning
@@ -420,7 +433,8 @@ class UavFollower(Follower):
             if horizon != self._horizon:  # a stop passed: speed up again from the speed along the new leg
                 self._horizon = horizon
                 tx, ty = route.tangent_at(proj.s)
-                self._v_cmd = max(0.0, qvel[0] * tx + qvel[1] * ty)
+                along = qvel[0] * tx + qvel[1] * ty
+                self._v_cmd = along if along > 0.0 else 0.0
             to_stop = horizon - proj.s
             if to_stop < 0.05:  # at the next stop (a reversal or the end): hold there until reached
                 px, py = route.point_at(horizon)
@@ -428,21 +442,25 @@ class UavFollower(Follower):
             else:  # along the route: feedforward speed profile, position loop on the cross-track error
                 px, py = proj.x, proj.y
                 prof = self._profile(route, proj.s)
-                v = min(prof, self._v_cmd + self.accel * self.dt)  # ramp up
+                ramp = self._v_cmd + self.accel * self.dt
+                v = ramp if ramp < prof else prof  # ramp up
                 self._v_cmd = v
                 # heading: toward the route point one velocity-loop lag ahead, so turns start in time
-                ax_, ay_ = route.lookahead_point(proj.s, max(0.3, _UAV_LEAD_S * v))
+                lead = _UAV_LEAD_S * v
+                ax_, ay_ = route.lookahead_point(proj.s, lead if lead > 0.3 else 0.3)
                 tx, ty = ax_ - x, ay_ - y
                 n = math.hypot(tx, ty)
                 tx, ty = (tx / n, ty / n) if n > 0.05 else route.tangent_at(proj.s)
                 v_ff = [v * tx, v * ty, 0.0]
-                ds = min(0.05, to_stop)
+                ds = to_stop if to_stop < 0.05 else 0.05
                 # acceleration feedforward: the ramp, or v dv/ds of the profile when braking
                 along = prof * (self._profile(route, proj.s + ds) - prof) / ds if v >= prof else self.accel
                 a_ff = (along * tx, along * ty, 0.0)
             ahead = route.point_at(proj.s + 2.0)
             probe = self._probe
-            ground = max(probe(x, y), probe(px, py), probe(ahead[0], ahead[1]))
+            g0, g1, g2 = probe(x, y), probe(px, py), probe(ahead[0], ahead[1])
+            g0 = g1 if g1 > g0 else g0  # max() of the three, without the call
+            ground = g2 if g2 > g0 else g0
             ref = (px, py, ground + self.altitude_m)
             slow = math.hypot(qvel[0], qvel[1]) < 0.3
             end = route.end

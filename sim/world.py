@@ -255,7 +255,9 @@ def quat_to_euler(q: Sequence[float]) -> tuple[float, float, float]:
     """ZYX Euler angles (roll, pitch, yaw) in radians of a unit quaternion wxyz."""
     w, x, y, z = float(q[0]), float(q[1]), float(q[2]), float(q[3])
     roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    sp = max(-1.0, min(1.0, 2.0 * (w * y - z * x)))
+    sp = 2.0 * (w * y - z * x)
+    sp = sp if sp < 1.0 else 1.0  # max(-1, min(1, .)) without the calls (NaN -> 1, as min/max)
+    sp = sp if sp > -1.0 else -1.0
     pitch = math.asin(sp)
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return roll, pitch, yaw
@@ -504,7 +506,7 @@ class World:
         is a bug, so it is refused rather than clamped silently by MuJoCo.
         """
         r = self._robot(name)
-        vals = values.tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
+        vals = values.tolist() if isinstance(values, np.ndarray) else list(map(float, values))
         lo, hi = r.ctrl_lo_list, r.ctrl_hi_list
         box = r.ctrl_box
         if box is not None and len(vals) == len(lo):  # one range for all: three builtins instead of a loop

@@ -180,19 +180,26 @@ class Route:
         return v
 
     def _seg_of(self, s: float) -> int:
-        return min(bisect_right(self._cum, s) - 1, self.n_segments - 1)
+        i, last = bisect_right(self._cum, s) - 1, self.n_segments - 1
+        return last if last < i else i  # min() without the call (50 Hz path)
 
     def point_at(self, s: float) -> tuple[float, float]:
         """Route point at arc length ``s`` (clamped to the route)."""
-        s = min(max(s, 0.0), self.length_m)
-        i = self._seg_of(s)
-        t = s - self._cum[i]
+        s = 0.0 if s < 0.0 else s  # max(s, 0.0), min(., length) without the calls
+        if s > self.length_m:
+            s = self.length_m
+        cum = self._cum
+        i, last = bisect_right(cum, s) - 1, self.n_segments - 1
+        if i > last:
+            i = last
+        t = s - cum[i]
         (ax, ay), (dx, dy) = self._plist[i], self._dir[i]
         return ax + t * dx, ay + t * dy
 
     def lookahead_point(self, s: float, look: float) -> tuple[float, float]:
         """Route point ``look`` metres past ``s``, but never around the next stop not yet reached."""
-        return self.point_at(min(s + look, self.progress.horizon_s))
+        ahead, horizon = s + look, self.progress.horizon_s
+        return self.point_at(horizon if horizon < ahead else ahead)
 
     def tangent_at(self, s: float) -> tuple[float, float]:
         """Unit direction of the route at arc length ``s``."""
@@ -211,12 +218,16 @@ class RouteProgress:
         self.passed: list[Passage] = []
         self.finished = False  # the last point has been reached
         self._stop = 0  # index into route.stops of the next stop
+        self._horizon = self._stop_s()  # arc length of that stop (``horizon_s``), kept as _stop moves
         self._last = route._plist[0]  # where the robot was at the last update (the route's start)
         self._closest = math.inf  # closest approach (m) to ``next_vertex`` so far
 
     @property
     def horizon_s(self) -> float:
         """Arc length (m) of the next stop not yet reached (the last point once finished)."""
+        return self._horizon
+
+    def _stop_s(self) -> float:
         r = self.route
         return r._cum[r.stops[self._stop]] if self._stop < len(r.stops) else r.length_m
 
@@ -232,8 +243,11 @@ class RouteProgress:
         lx, ly = self._last
         self._last = (x, y)
         s0 = self.s
-        s_hi = min(s0 + math.hypot(x - lx, y - ly) + cfg.margin_m, self.horizon_s)
-        s_lo = max(0.0, s0 - cfg.margin_m)
+        s_hi = s0 + math.hypot(x - lx, y - ly) + cfg.margin_m
+        if self._horizon < s_hi:  # min(., horizon) and max(0, .) without the calls (50 Hz path)
+            s_hi = self._horizon
+        s_lo = s0 - cfg.margin_m
+        s_lo = s_lo if s_lo > 0.0 else 0.0
         cum, segs, lens = r._cum, r._segs, r._len
         best = None
         cross = math.inf
@@ -262,7 +276,7 @@ class RouteProgress:
             if best is None or dist < best[0] - 1e-9:  # ties: the earlier point
                 best = (dist, i, a + tf * ll, px, py)
         dist, i, s, px, py = best  # type: ignore[misc]
-        self.s, self.seg = max(s, s0), i
+        self.s, self.seg = (s0 if s0 > s else s), i
         self._pass_vertices(x, y, time_s)
         return Projection(self.seg, self.s, px, py, dist), cross
 
@@ -282,6 +296,7 @@ class RouteProgress:
                 if not (d <= cfg.stop_radius_m or (past and d <= cfg.pass_radius_m)):
                     return
                 self._stop += 1
+                self._horizon = self._stop_s()
                 self.s = max(self.s, min(r._cum[k] + _PAST, r.length_m))
                 self.seg = r._seg_of(self.s)
                 if k == last:

@@ -170,8 +170,10 @@ def pivot_limit(tilt: float, params: UgvParams, cfg: UgvControlConfig, g: float 
     r, track = params.wheel_radius_m, params.track_m
     need = mu * normal * params.wheel_base_m / (2.0 * track) * r
     h = params.wheel_radius_m + params.chassis_z_m
-    light_side = max(0.0, 0.5 * normal - weight * math.sin(tilt) * h / track)
-    available = min(params.side_torque_nm, mu * light_side * r)
+    light_side = 0.5 * normal - weight * math.sin(tilt) * h / track
+    light_side = light_side if light_side > 0.0 else 0.0
+    grip = mu * light_side * r
+    available = grip if grip < params.side_torque_nm else params.side_torque_nm
     margin = available / need if need > 0 else math.inf
     feasible = params.side_torque_nm >= need and margin >= cfg.pivot_margin_min and math.tan(tilt) < mu
     return PivotLimit(feasible, margin, need, available)
@@ -261,7 +263,8 @@ def pursuit(
     choose between a pivot and an arc for a large heading error; ``pivoting``: the last tick's command was
     a pivot, which then goes on down to ``pivot_exit_rad`` (module docstring, "Turns").
     """
-    look = min(cfg.lookahead_min_m + cfg.lookahead_time_s * abs(speed_now), cfg.lookahead_max_m)
+    look = cfg.lookahead_min_m + cfg.lookahead_time_s * abs(speed_now)
+    look = cfg.lookahead_max_m if cfg.lookahead_max_m < look else look  # min() without the call
     tx, ty = route.lookahead_point(s, look)
     dx, dy = tx - x, ty - y
     dist = math.hypot(dx, dy)
@@ -284,8 +287,9 @@ def pursuit(
         if not pivot_ok:
             return PursuitCommand(0.0, 0.0, 0.0, (tx, ty), alpha, True, turn_blocked=True)
         return PursuitCommand(0.0, pivot_rate(alpha, cfg), 0.0, (tx, ty), alpha, True)
-    v *= max(0.0, math.cos(alpha))
-    curvature = 2.0 * math.sin(alpha) / max(dist, 1e-3)
+    ca = math.cos(alpha)
+    v *= ca if ca > 0.0 else 0.0
+    curvature = 2.0 * math.sin(alpha) / (dist if dist > 1e-3 else 1e-3)
     w = v * curvature
     if abs(w) > cfg.max_yaw_rate:  # too tight for this speed: slow down to keep the curvature
         v *= cfg.max_yaw_rate / abs(w)
