@@ -3,7 +3,7 @@
 Usage::
 
     .venv/bin/python -m scripts.bench_sim [--out out/bench_sim.json] [--sim-s 20] [--repeats 3]
-        [--baseline] [--frames 60] [--no-render]
+        [--baseline] [--frames 60] [--no-render] [--against REV [--against-python PY] [--python PY]]
 
 Measured in one process, single thread (BLAS/OpenMP pinned to 1 thread, MuJoCo steps on one core), on
 the built-in real DEM (a 256 x 256 crop of 1 m LiDAR, ~23 m relief) and on a seeded procedural tile:
@@ -16,6 +16,11 @@ the built-in real DEM (a 256 x 256 crop of 1 m LiDAR, ~23 m relief) and on a see
 - ``baseline`` (``--baseline``): the same two figures with the round-1 contact settings
   (``BASELINE_SCENE``: BVH midphase on, solver warm start on, no airborne contact culling) and the
   speed-up of today's settings over them, each pair measured interleaved in this process;
+- ``against`` (``--against REV``): this tree's bench and git revision REV's (its own code, extracted
+  with ``git archive``; the built-in DEM linked in) run in turns as child processes, ``--repeats`` each
+  (``--sim-s``, no render), best of each, and the speed-up of this tree over REV. ``--python`` /
+  ``--against-python`` pick the interpreters (e.g. two venvs with different MuJoCo releases). For code
+  changes, which one process cannot hold twice;
 - render: frames/s of one 640 x 480 offscreen view (overview, follow), of the composited frame and of a
   video frame (rendered and encoded), today's render pipeline beside round 1's (``run_render``).
 
@@ -39,6 +44,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -261,6 +267,67 @@ def run_render(terrain, frames: int) -> dict:
     return out
 
 
+AGAINST_KEYS = {  # figure -> path in a bench report
+    "dem_with_controllers": ("with_controllers",),
+    "dem_physics_only": ("physics_only",),
+    "procedural_with_controllers": ("procedural", "with_controllers"),
+}
+
+
+def _child_bench(tree: Path, python: str, sim_s: float, out: Path) -> dict:
+    """One run of ``scripts.bench_sim`` in ``tree`` with ``python`` (no render, one repeat); its report."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    cmd = [python, "-m", "scripts.bench_sim", "--sim-s", str(sim_s), "--repeats", "1", "--no-render"]
+    subprocess.run([*cmd, "--out", str(out)], cwd=tree, env=env, check=True, capture_output=True)
+    return json.loads(out.read_text(encoding="utf-8"))
+
+
+def run_against(rev: str, sim_s: float, repeats: int, python: str, against_python: str) -> dict:
+    """Revision ``rev``'s bench and this tree's in turns (child processes); best of each, speed-up."""
+    import io
+    import shutil
+    import tarfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        old = Path(tmp) / "old"
+        old.mkdir()
+        tar = subprocess.run(["git", "-C", str(REPO), "archive", rev], check=True, capture_output=True).stdout
+        with tarfile.open(fileobj=io.BytesIO(tar)) as tf:
+            tf.extractall(old, filter="data")
+        data = REPO / "models" / "data"  # git-ignored (the built-in DEM): the same files for both
+        if data.is_dir() and not (old / "models" / "data").exists():
+            shutil.copytree(data, old / "models" / "data")
+        runs: dict[str, list[dict]] = {"before": [], "after": []}
+        for r in range(max(1, repeats)):
+            for label, tree, py in (("before", old, against_python), ("after", REPO, python)):
+                runs[label].append(_child_bench(tree, py, sim_s, Path(tmp) / f"{label}{r}.json"))
+
+    def pick(rep: dict, path: tuple[str, ...]) -> dict:
+        for k in path:
+            rep = rep[k]
+        return rep
+
+    out: dict = {"rev": rev, "python": python, "against_python": against_python, "repeats": repeats}
+    for label, reps in runs.items():
+        out[label] = {
+            key: {
+                "real_time_factor": max(pick(x, path)["real_time_factor"] for x in reps),
+                "cpu_real_time_factor": max(pick(x, path)["cpu_real_time_factor"] for x in reps),
+                "cpu_runs": [round(pick(x, path)["cpu_real_time_factor"], 1) for x in reps],
+            }
+            for key, path in AGAINST_KEYS.items()
+        }
+        out[label]["end_xyz"] = reps[-1]["with_controllers"].get("end_xyz")
+    out["speedup"] = {
+        key: {
+            k: out["after"][key][f] / out["before"][key][f]
+            for k, f in (("wall", "real_time_factor"), ("cpu", "cpu_real_time_factor"))
+        }
+        for key in AGAINST_KEYS
+    }
+    return out
+
+
 def _settings(options) -> dict:
     return {
         k: getattr(options, k)
@@ -296,6 +363,9 @@ def main(argv: list[str] | None = None) -> int:
         metavar="S",
         help="also run the DEM with controllers at this physics step (s), interleaved with the 2 ms one",
     )
+    ap.add_argument("--against", metavar="REV", help="also run revision REV's bench in turns with this one")
+    ap.add_argument("--python", default=sys.executable, help="interpreter of this tree's runs (--against)")
+    ap.add_argument("--against-python", default=None, metavar="PY", help="interpreter of REV's runs")
     args = ap.parse_args(argv)
 
     terrain = bench_terrain(args.cells)
@@ -397,6 +467,10 @@ def main(argv: list[str] | None = None) -> int:
     report["goal_real_time_factor"] = 50.0
     report["meets_goal"] = ctrl["real_time_factor"] >= 50.0
     report["meets_goal_cpu"] = ctrl["cpu_real_time_factor"] >= 50.0
+    if args.against:
+        report["against"] = run_against(
+            args.against, sim_s, reps, args.python, args.against_python or args.python
+        )
     if not args.no_render:
         report["render"] = run_render(terrain, args.frames)
     out = Path(args.out)
@@ -426,6 +500,16 @@ def main(argv: list[str] | None = None) -> int:
             "with_controllers_cpu": round(pdt["with_controllers"]["cpu_real_time_factor"], 1),
             "speedup": {k: round(v, 3) for k, v in pdt["speedup"].items()},
             "end_difference_m": {k: round(v, 3) for k, v in pdt["end_difference_m"].items()},
+        }
+    if args.against:
+        ag = report["against"]
+        summary["against"] = {
+            "rev": ag["rev"],
+            **{
+                label: {k: round(ag[label][k]["cpu_real_time_factor"], 1) for k in AGAINST_KEYS}
+                for label in ("before", "after")
+            },
+            "speedup": {k: {kk: round(vv, 3) for kk, vv in v.items()} for k, v in ag["speedup"].items()},
         }
     print(json.dumps(summary | {"render": report.get("render")}, indent=2))
     print(f"wrote {out}", file=sys.stderr)
