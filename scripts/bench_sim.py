@@ -288,6 +288,7 @@ def run_against(rev: str, sim_s: float, repeats: int, python: str, against_pytho
     import shutil
     import tarfile
 
+    python, against_python = os.path.abspath(python), os.path.abspath(against_python)  # runs elsewhere
     with tempfile.TemporaryDirectory() as tmp:
         old = Path(tmp) / "old"
         old.mkdir()
