@@ -573,6 +573,9 @@ class World:
             mujoco.mj_step(m, d, n)
         try:
             if d.time < t_min:
+                self._fired = ", ".join(
+                    mujoco.mjtWarning(int(w)).name for w in _RESET_WARNINGS if self._warn_number[int(w)]
+                )
                 raise PhysicsError(f"physics diverged: MuJoCo reset the state ({self._reset_label()})")
             self.check()
         except PhysicsError as exc:
@@ -589,11 +592,15 @@ class World:
         where = self._locate_nonfinite()
         if where is not None:
             return f"non-finite state at {where} before the step"
+        before = np.empty_like(self._tick_start)
         for _ in range(self.rates.control_substeps):
+            mujoco.mj_getState(m, d, before, self._state_sig)
             t = d.time
             mujoco.mj_step(m, d)
             if d.time < t:  # reset inside the step (a bad acceleration): MuJoCo's own index names it
-                return f"first non-finite state at {self._reset_label()}"
+                where = self._reset_label()
+                mujoco.mj_setState(m, d, before, self._state_sig)  # back to the step's start (its time)
+                return f"first non-finite state at {where} in the next step"
             where = self._locate_nonfinite()
             if where is not None:
                 return f"first non-finite state at {where}"

@@ -146,6 +146,14 @@ def test_nan_state_on_the_heightfield_raises_every_time_instead_of_rewinding_sil
     assert np.isfinite(w.data.qpos).all()
 
 
+def test_bad_acceleration_is_rewound_by_mujoco_and_still_raises_naming_the_body(rng):
+    w = World.build(procedural(30, 30, 1.0, rng=rng, relief_m=2.0), TEAM)
+    w.step_control()
+    w.data.xfrc_applied[w.base_body("ugv2")] = [0.0, 0.0, 1e305, 0.0, 0.0, 0.0]  # qacc overflows
+    with pytest.raises(PhysicsError, match=r"t=0\.020 s: .*ugv2.*BADQACC"):
+        w.step_control()
+
+
 def test_runaway_raises_physics_error_naming_the_body(world):
     world.data.xfrc_applied[world.base_body("uav1")] = [0.0, 0.0, 1e9, 0.0, 0.0, 0.0]
     with pytest.raises(PhysicsError, match="uav1"):
