@@ -99,6 +99,9 @@ class CbcaState:
 
     """
 
+    #: the conflict rule of the shared windows and the safety net (a subclass may widen it)
+    conflict_rule = staticmethod(move_conflict)
+
     def __init__(
         self,
         blocked: np.ndarray,
@@ -230,7 +233,7 @@ class CbcaState:
                     continue
                 a, b = shared[i], shared[j]
                 for k in range(1, self.share):
-                    kind = move_conflict(a[k - 1], a[k], b[k - 1], b[k])
+                    kind = self.conflict_rule(a[k - 1], a[k], b[k - 1], b[k])
                     if kind is not None:
                         y, w = (i, j) if self._key(i) < self._key(j) else (j, i)
                         out.append((y, w, kind, self.tick + k, a[k]))
@@ -348,12 +351,12 @@ class CbcaState:
                 for j in range(i + 1, self.n):
                     if chebyshev(cur[i], cur[j]) > MIN_RADIUS:
                         continue
-                    if move_conflict(cur[i], nxt[i], cur[j], nxt[j]) is None:
+                    if self.conflict_rule(cur[i], nxt[i], cur[j], nxt[j]) is None:
                         continue
                     movers = [k for k in (i, j) if nxt[k] != cur[k]]
                     if not movers:  # two robots reported in one cell: nothing a hold can fix
                         continue
-                    y = min(movers, key=self._key)
+                    y = min(self._holders(cur, nxt, i, j, movers), key=self._key)
                     if worst is None or self._key(y) < self._key(worst):
                         worst = y
             if worst is None:
@@ -365,6 +368,10 @@ class CbcaState:
             self.events.append(CbcaEvent(self.tick, "hold", (i,), cur[i]))
         self._age(held)
         return nxt
+
+    def _holders(self, cur: list[Cell], nxt: list[Cell], i: int, j: int, movers: list[int]) -> list[int]:
+        """The movers of the conflicting pair ``i``, ``j`` the safety net may hold (the lowest key is)."""
+        return movers
 
     def _age(self, held: set[int]) -> None:
         """Promote an agent held ``PATIENCE`` ticks in a row above every frozen key (aging).

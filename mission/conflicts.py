@@ -5,6 +5,13 @@ between two ticks and a *cross* (an extension, documented in docs/planning.md) t
 across the same 2x2 block in one tick, which would collide in its centre. CBCA
 (:mod:`mission.cbca`) predicts them in shared windows; :func:`executed_conflicts` checks paths
 after the fact.
+
+A *corner* conflict (CBCA over messages only, :mod:`mission.distributed.cbca_agent`) is a diagonal
+move with a robot in one of the two cells whose corner it cuts, at the move's start or end
+(:func:`corner_conflict`; :func:`executed_corner_cuts` after the fact). On 1 m cells a diagonal
+passes a corner cell's centre at 0.71 m: a Jackal (0.51 x 0.43 m, half-width 0.215 m, corner
+0.33 m from its centre) standing there, 0.1 m off its centre as a stopped robot is, leaves a few
+centimetres to a robot driving the diagonal (docs/distributed.md, "Cell execution").
 """
 
 from __future__ import annotations
@@ -36,6 +43,45 @@ def move_conflict(a0: Cell, a1: Cell, b0: Cell, b1: Cell) -> str | None:
     ):
         return "cross"
     return None
+
+
+def corner_cells(a0: Cell, a1: Cell) -> tuple[Cell, ...]:
+    """The two cells whose shared corner the diagonal move ``a0 -> a1`` cuts (none for other moves)."""
+    if a0[0] == a1[0] or a0[1] == a1[1]:
+        return ()
+    return (a0[0], a1[1]), (a1[0], a0[1])
+
+
+def corner_conflict(a0: Cell, a1: Cell, b0: Cell, b1: Cell) -> str | None:
+    """:func:`move_conflict`, else ``"corner"``: a diagonal with the other robot in a corner cell.
+
+    The other robot is in one of the diagonal's two corner cells at the tick's start or end.
+    """
+    kind = move_conflict(a0, a1, b0, b1)
+    if kind is not None:
+        return kind
+    ca, cb = corner_cells(a0, a1), corner_cells(b0, b1)
+    if b0 in ca or b1 in ca or a0 in cb or a1 in cb:
+        return "corner"
+    return None
+
+
+def executed_corner_cuts(timed_paths: Sequence[Sequence[TimedCell]]) -> list[tuple[int, int, int]]:
+    """Every executed diagonal move cut past another robot, as ``(i, j, tick)``.
+
+    Agent ``i`` moved diagonally with agent ``j`` in one of its corner cells at the move's start or
+    end; ``tick`` is the arrival tick; paths as for :func:`executed_conflicts`.
+    """
+    horizon = max((len(p) for p in timed_paths), default=0)
+    at = [[(r, c) for r, c, _ in p] + [(p[-1][0], p[-1][1])] * (horizon - len(p)) for p in timed_paths]
+    out = []
+    for i, a in enumerate(at):
+        for t in range(1, horizon):
+            corners = corner_cells(a[t - 1], a[t])
+            if not corners:
+                continue
+            out += [(i, j, t) for j, b in enumerate(at) if j != i and {b[t - 1], b[t]} & set(corners)]
+    return out
 
 
 def executed_conflicts(

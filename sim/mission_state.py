@@ -31,6 +31,14 @@ class MissionConfig:
             another UGV's centre is ahead of it by less than ``safety_distance_m`` and within
             ``safety_lane_m`` of its heading line (0.6 m: half a width plus half a length, 0.47 m,
             plus margin).
+        contact_distance_m, contact_lane_m: the keep-out lane of a UGV that CBCA over messages
+            drives cell by cell (sim.distributed.world_node): only imminent contact. Two Jackals
+            (0.51 x 0.43 m) touch side by side at 0.43 m between centres and can touch at an angle
+            from 0.67 m (twice the 0.33 m from centre to corner); robots standing at neighbouring
+            cell centres (1 m cells) are at least 0.76 m apart (1 m less the follower's 0.12 m stop
+            tolerance each), a corner-cell robot 0.71 m across a diagonal mover's line: neither
+            brakes it. 0.75 m ahead within 0.45 m of the heading line brakes only a robot about to
+            touch (0.08 m of stopping from 0.5 m/s at 1.5 m/s^2).
         lookahead_s: CBCA places a moving UGV in the cell of ``position + velocity * lookahead_s``
             (its "timed cell": where it will be by the time a hold has stopped it).
         policy_lookahead_cells: a policy-driven UGV's subgoal lies this many cells ahead of its
@@ -49,6 +57,8 @@ class MissionConfig:
     sa_min_interval_s: float = 5.0
     safety_distance_m: float = 1.3
     safety_lane_m: float = 0.6
+    contact_distance_m: float = 0.75
+    contact_lane_m: float = 0.45
     lookahead_s: float = 0.35
     policy_lookahead_cells: int = 3
     policy_reach_m: float = 0.45

@@ -435,12 +435,13 @@ class MissionTask(PolicyDriving, LiveCbca, SituationAssessment):
         for n in self.ugvs:
             p = poses[n]
             hx, hy = math.cos(p.yaw), math.sin(p.yaw)
+            distance, lane = self._lane(n)
             for m in self.ugvs:
                 if m == n:
                     continue
                 dx, dy = poses[m].position[0] - p.position[0], poses[m].position[1] - p.position[1]
                 along, across = dx * hx + dy * hy, abs(-dx * hy + dy * hx)
-                if 0.0 < along < self.cfg.safety_distance_m and across < self.cfg.safety_lane_m:
+                if 0.0 < along < distance and across < lane:
                     ahead[n].add(m)
         for n in self.ugvs:
             st = self.agents[n]
@@ -460,6 +461,10 @@ class MissionTask(PolicyDriving, LiveCbca, SituationAssessment):
                     f.route = st.paused_route
                     f.steer.reset()
                 st.paused_route = None
+
+    def _lane(self, name: str) -> tuple[float, float]:
+        """The keep-out lane of UGV ``name``: (metres ahead, metres either side of its heading line)."""
+        return self.cfg.safety_distance_m, self.cfg.safety_lane_m
 
     def _yields(self, a: str, b: str) -> bool:
         """Of two UGVs in each other's lanes, does ``a`` brake for ``b``? (CBCA-held first, then id)."""

@@ -9,7 +9,7 @@ import pytest
 
 from mission.astar import astar
 from mission.cbca_instances import make_instance
-from mission.conflicts import executed_conflicts
+from mission.conflicts import executed_conflicts, executed_corner_cuts
 from mission.distributed.network import NetworkSpec
 from mission.distributed.team import run_cbca_over_messages
 
@@ -27,6 +27,7 @@ def test_loss_and_latency_never_put_two_ugvs_in_one_cell(layout):
         inst, paths = _instance(layout, seed)
         res = run_cbca_over_messages(inst.blocked, paths, danger_radius=3, window=5, spec=LOSSY, seed=seed)
         assert executed_conflicts(res.timed_paths) == [], (layout, seed)
+        assert executed_corner_cuts(res.timed_paths) == [], (layout, seed)
         for p, goal in zip(res.timed_paths, inst.goals, strict=True):
             assert all(max(abs(a[0] - b[0]), abs(a[1] - b[1])) <= 1 for a, b in itertools.pairwise(p))
             assert p[-1][:2] == goal or not res.finished
@@ -66,11 +67,15 @@ def test_the_instances_that_stalled_now_finish_without_a_conflict(layout, seed, 
     spec = LOSSY if network == "lossy" else None
     res = run_cbca_over_messages(inst.blocked, paths, danger_radius=3, window=5, spec=spec, seed=seed)
     assert executed_conflicts(res.timed_paths) == [], (layout, seed, network)
+    assert executed_corner_cuts(res.timed_paths) == [], (layout, seed, network)
     assert res.finished, (layout, seed, network)
     assert [p[-1][:2] for p in res.timed_paths] == list(inst.goals)
 
 
 def test_the_rotation_in_the_crossing_is_broken_by_a_robot_stepping_out():
-    inst, paths = _instance("crossing", 4, n=6)
+    # crossing seed 4's rotation (three robots, one of them on a diagonal) is gone with the corner
+    # rule (no diagonal past a robot); seed 8 still has a wait-for cycle, broken by a step-out
+    inst, paths = _instance("crossing", 8, n=6)
     res = run_cbca_over_messages(inst.blocked, paths, danger_radius=3, window=5)
     assert res.finished and res.step_outs >= 1
+    assert executed_conflicts(res.timed_paths) == [] and executed_corner_cuts(res.timed_paths) == []

@@ -29,15 +29,30 @@ that has a free neighbour cell steps out (CBCA's windowed A* repair, forced off 
 the others' shared cells and the cycle's cells) and announces that instead; the next member then
 enters the cell it left, and so on round the cycle.
 
-Why no two UGVs ever share a cell (or swap, or cross): two robots that could collide in tick
-``k`` are within ``MIN_RADIUS`` cells, so each checks the other; a robot never enters a cell
-occupied at the tick's start, so a mover never hits a holder; two movers both hold each other's
-share of this tick and compare the same two keys, so at most one moves into a conflict. Lost or
-late shares only make robots hold (slower, never unsafe). The liveness rules change only what an
-agent intends and announces (and its key), never the decision rule, so the argument stands. A
-peer whose liveliness token went is a parked obstacle at its last known cells. The robot must
-carry out its decision within the tick (a grid-level assumption; the physics world brakes a
-robot whose agent died).
+Corners: a diagonal move is made only with both cells whose corner it cuts free of robots at the
+move's start and end (:func:`mission.conflicts.corner_conflict`): a robot standing in one, or
+leaving one, holds the diagonal mover whatever the keys (like an occupied cell); a robot entering
+one is a conflict the keys settle. Each agent's picture plans by the same rule
+(:class:`mission.distributed.cbca_unjam.Picture`).
+
+Moves that take longer than a tick (physics): the world reports the robot's cell as the one it
+is leaving until the robot has reached the cell it was granted (``RobotState.cell``;
+sim.distributed.world_node). While the reported cell differs from the granted one the agent is
+*committed*: at each tick it announces the granted cell as its intention with the top key
+(:data:`COMMITTED`) and moves there again without filtering, so it keeps both cells, the one it
+leaves (its announced cell: nobody enters it) and the one it enters (its intention, which no peer
+wins), until it has arrived. On the grid (no RobotState) a move is done at the decision and no
+agent is ever committed.
+
+Why no two UGVs ever share a cell (or swap, or cross, or cut a corner past each other): two
+robots that could collide in tick ``k`` are within ``MIN_RADIUS`` cells, so each checks the
+other; a robot never enters a cell occupied at the tick's start (nor cuts its corner), so a mover
+never hits a holder; two movers both hold each other's share of this tick and compare the same
+two keys, so at most one moves into a conflict; a committed robot's two cells are its announced
+cell and an intention with the top key, so nobody enters either. Lost or late shares only make
+robots hold (slower, never unsafe). The liveness rules change only what an agent intends and
+announces (and its key), never the decision rule, so the argument stands. A peer whose liveliness
+token went is a parked obstacle at its last known cells (the world brakes its robot).
 """
 
 from __future__ import annotations
@@ -47,6 +62,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mission.cbca import MIN_RADIUS, PATIENCE, move_conflict
+from mission.conflicts import corner_cells
 from mission.distributed import keys
 from mission.distributed.cbca_unjam import Picture, breaker, wait_cycle
 from mission.distributed.messages import CbcaShare, Message, NextCellCommand, RobotState
@@ -55,6 +71,7 @@ from models.errors import InputError
 
 Cell = tuple[int, int]
 SUBTICKS = 10  # wake-ups per tick
+COMMITTED = 2**31 - 1  # the aging level of a committed agent's key: above every other key
 
 
 def _cheb(a: Cell, b: Cell) -> int:
@@ -113,6 +130,7 @@ class CbcaAgent:
         self.cell: Cell = start
         self.tick = -1  # the tick whose share was last made
         self.intent: Cell = start
+        self.granted: Cell = start  # the cell of its last decision (the world reports arrival there)
         self.key: tuple[int, ...] = ()
         self._next_plan: tuple[list[Cell], list[Cell]] = (self.plan, self.plan)  # (if it moves, if it holds)
         self.latest: dict[int, CbcaShare] = {}  # peer index -> newest share
@@ -143,6 +161,8 @@ class CbcaAgent:
         """Keep each peer's newest share; take the world's cell for this robot."""
         if isinstance(msg, RobotState) and msg.robot == self.name:
             self.cell = (int(msg.cell[0]), int(msg.cell[1]))
+            if _cheb(self.cell, self.granted) != 1:
+                self.granted = self.cell  # arrived (or moved by something else: nothing to finish)
         elif isinstance(msg, CbcaShare) and msg.sender in self.names and msg.sender != self.name:
             j = self.names.index(msg.sender)
             old = self.latest.get(j)
@@ -177,6 +197,16 @@ class CbcaAgent:
         while self.todo and self.plan[0] == self.todo[0] and (len(self.todo) > 1 or len(self.plan) == 1):
             self.todo.pop(0)
 
+    @property
+    def committed(self) -> bool:
+        """On a granted move the world has not yet reported done (the robot is between two cells)."""
+        return self.granted != self.cell
+
+    @property
+    def anchor(self) -> Cell:
+        """The cell its plan starts from: the one it stands in, or the one it is moving into."""
+        return self.granted
+
     def _peer_plan(self, j: int) -> list[Cell]:
         s = self.latest.get(j)
         if s is None or j in self.dead:
@@ -193,6 +223,11 @@ class CbcaAgent:
         show a wait-for cycle through this agent and it is the cycle's breaker
         (:mod:`mission.distributed.cbca_unjam`), it steps out instead of running CBCA's step.
         """
+        if self.committed:  # finish the granted move first: announce it with the top key
+            self.tick, self.intent, self._picture_held = k, self.granted, False
+            self.key = (COMMITTED, 0, -self.index)
+            self._next_plan = (self.plan, self.plan)
+            return
         step_out = self._breaks_cycle(k)  # on the tick k - 1 shares and keys: before the key changes
         reach = self.radius + MIN_RADIUS
         near = [
@@ -301,11 +336,14 @@ class CbcaAgent:
         k, cell, intent = self.tick, self.cell, self.intent
         if intent == cell:
             return False
+        if self.committed:
+            return True  # its two cells are held for it (module docstring)
+        corners = corner_cells(cell, intent)
         for j, (seen, last) in self.known.items():
             if j in self.dead:
                 s = self.latest.get(j)
                 parked = {last} | ({(int(s.next_cell[0]), int(s.next_cell[1]))} if s else set())
-                if intent in parked:
+                if intent in parked or parked.intersection(corners):
                     return False
                 continue
             if _cheb(cell, last) - (k - seen) > MIN_RADIUS:
@@ -314,16 +352,24 @@ class CbcaAgent:
             if s is None or s.tick != k:
                 return False  # might be near and unheard: hold
             their = (int(s.cell[0]), int(s.cell[1]))
-            if intent == their:
-                return False
+            if intent == their or their in corners:
+                return False  # occupied, or a corner it would cut past a robot standing or leaving
             nxt = (int(s.next_cell[0]), int(s.next_cell[1]))
-            if move_conflict(cell, intent, their, nxt) is not None and tuple(s.key) > self.key:
+            theirs = corner_cells(their, nxt)
+            conflict = (
+                move_conflict(cell, intent, their, nxt) is not None
+                or nxt in corners  # it enters a corner of this diagonal
+                or (intent in theirs and cell not in theirs)  # this one enters a corner of theirs
+            )
+            if conflict and tuple(s.key) > self.key:
                 return False
         return True
 
     def _decide(self, now: float) -> tuple[str, NextCellCommand]:
         self._decided = self.tick
         move = self._may_move()
+        if move:
+            self.granted = self.intent
         nxt = self.intent if move else self.cell
         if not move and self.intent != self.cell:
             self.holds += 1

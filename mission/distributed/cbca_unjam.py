@@ -13,6 +13,9 @@ shares, the one that breaks it:
 - :class:`Picture`: the CBCA state of one agent's neighbourhood (itself agent 0) with
   :meth:`Picture.step_out`, CBCA's own windowed A* repair that must leave the current cell next
   tick, around the others' shared cells and with the cycle's cells kept reserved for the window.
+  A Picture also keeps diagonal moves off robots in their corner cells
+  (:func:`mission.conflicts.corner_conflict`): the rule of the agents' move filter, so that their
+  pictures plan round such a robot instead of intending a move the filter would hold.
 
 Cells are (row, col) grid cells, ticks are CBCA ticks. Never imports mujoco.
 """
@@ -24,7 +27,7 @@ from collections.abc import Collection, Mapping, Sequence
 import numpy as np
 
 from mission.cbca import CbcaState
-from mission.conflicts import Cell, chebyshev
+from mission.conflicts import Cell, chebyshev, corner_cells, corner_conflict
 
 _STEPS = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc]
 
@@ -54,15 +57,20 @@ def wait_cycle(me: int, cells: Mapping[int, Cell], intents: Mapping[int, Cell]) 
 
 
 def free_steps(blocked: np.ndarray, cell: Cell, occupied: Collection[Cell]) -> list[Cell]:
-    """The 8-neighbours of ``cell`` a robot may step to: on the grid, free, no corner cut, unoccupied."""
+    """The 8-neighbours of ``cell`` a robot may step to.
+
+    On the grid, free, unoccupied, and no corner cut past an obstacle or an occupied cell.
+    """
     rows, cols = blocked.shape
     out = []
     for dr, dc in _STEPS:
         r, c = cell[0] + dr, cell[1] + dc
         if not (0 <= r < rows and 0 <= c < cols) or blocked[r, c] or (r, c) in occupied:
             continue
-        if dr and dc and (blocked[cell[0] + dr, cell[1]] or blocked[cell[0], cell[1] + dc]):
-            continue
+        if dr and dc:
+            side = ((cell[0] + dr, cell[1]), (cell[0], cell[1] + dc))
+            if any(blocked[q] or q in occupied for q in side):
+                continue
         out.append((r, c))
     return out
 
@@ -85,8 +93,73 @@ def breaker(
     return None
 
 
+def _diagonals_past(q: Cell) -> list[tuple[Cell, Cell]]:
+    """The diagonal moves (from, to) that cut the corner of cell ``q``."""
+    r, c = q
+    out = []
+    for dr in (-1, 1):
+        for dc in (-1, 1):
+            a, b = (r + dr, c), (r, c + dc)
+            out += [(a, b), (b, a)]
+    return out
+
+
 class Picture(CbcaState):
-    """One agent's CBCA picture of its neighbourhood: agent 0 is the agent itself."""
+    """One agent's CBCA picture of its neighbourhood: agent 0 is the agent itself.
+
+    Unlike the in-process CbcaState it counts corner conflicts (a diagonal move with a robot in a
+    corner cell at the move's start or end) as conflicts, repairs round them and holds for them.
+    """
+
+    conflict_rule = staticmethod(corner_conflict)
+
+    def _holders(self, cur: list[Cell], nxt: list[Cell], i: int, j: int, movers: list[int]) -> list[int]:
+        """The movers whose hold resolves the conflict, else both.
+
+        A robot leaving a diagonal's corner cell does not: held, it would stand there.
+        """
+        ok = []
+        for k in movers:
+            trial = list(nxt)
+            trial[k] = cur[k]
+            if self.conflict_rule(cur[i], trial[i], cur[j], trial[j]) is None:
+                ok.append(k)
+        return ok or movers
+
+    def _deconflict(self, nb: Mapping[int, list[int]]) -> None:
+        """First re-plan each agent whose next move cuts the corner of a neighbour's current cell.
+
+        Whatever the keys: the neighbour cannot leave its cell before the tick, so only the diagonal
+        mover can resolve it (around everyone's shared cells). Then CbcaState's rounds.
+        """
+        cur = self.cells()
+        for i in range(self.n):
+            p = self.plans[i]
+            corners = corner_cells(p[0], p[1]) if len(p) > 1 else ()
+            if any(cur[j] in corners for j in nb[i]):
+                self._replan(i, nb[i])
+        super()._deconflict(nb)
+
+    def _reservations(self, i: int, others: Sequence[int]) -> tuple[set, set]:
+        """CbcaState's reservations, and the corner rule.
+
+        No diagonal past another's cell at the move's start or end, and no stay in the corner cells
+        of another's diagonal.
+        """
+        verts, edges = super()._reservations(i, others)
+        for j in others:
+            s = self.shared(j)
+            timed = [(s[k], self.tick + k) for k in range(len(s))]
+            if len(self.plans[j]) <= len(s):  # parked beyond its window
+                timed += [(s[-1], t) for t in range(self.tick + len(s), self.tick + self.window + 1)]
+            for k in range(1, len(s)):
+                for q in corner_cells(s[k - 1], s[k]):
+                    t = self.tick + k
+                    verts.update(((q[0], q[1], t - 1), (q[0], q[1], t)))
+            for q, t in timed:
+                for a, b in _diagonals_past(q):
+                    edges.update(((a[0], a[1], b[0], b[1], t - 1), (a[0], a[1], b[0], b[1], t)))
+        return verts, edges
 
     def step_out(self, here: Cell, others: Sequence[int], parked: Collection[Cell]) -> bool:
         """Re-plan agent 0 to leave its cell next tick: CBCA's windowed A* repair, forced out.

@@ -204,7 +204,7 @@ class MissionBrain:
         pts = [self.tasks[n].position for n in todo]
         tasks = todo
         if self.kind == "ugv" and self.cbca is not None:  # CBCA drives it cell by cell
-            here = _cell(self.cbca.cell)
+            here = self.cbca.anchor  # where it stands, or the cell it is moving into
             goals = [(n, self.grid.cell_of(*self.tasks[n].position)) for n in todo]
             cells, reached, _dropped, _ = self.legs.route(here, goals)
             self._pending = (cells, [g for n, g in goals if n in reached])

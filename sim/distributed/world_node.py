@@ -15,14 +15,18 @@ What the world does (docs/distributed.md "World participant"):
 
 - **States.** At every sync point (each ``sync_s`` of sim time) it publishes each live robot's
   ``RobotState`` (mission.distributed.messages) to ``mps/<run>/robot/<robot>/state``: sim time,
-  position, quaternion, velocities, its grid cell (a UGV: its last free cell), ``braking`` once
-  the world has stopped it.
+  position, quaternion, velocities, its grid cell (a UGV: its last free cell; one driven cell by
+  cell: the cell it is leaving until its centre is within ``arrive_m`` of the next cell's centre),
+  ``braking`` once the world has stopped it.
 - **Commands.** An agent sends ``RouteCommand`` (waypoints, the tasks they visit; none: park) or
   ``NextCellCommand`` (the next cell, or hold) on ``mps/<run>/robot/<robot>/cmd``. A robot driven
-  by NextCellCommand (a CBCA brain) takes a RouteCommand with tasks and no waypoints as its new
-  tasks only. The robot's
+  by NextCellCommand (a CBCA brain) takes a RouteCommand as its new tasks only. A granted next
+  cell is driven to its centre, however many ticks that takes, and a hold never stops a robot
+  between two cells: it finishes the move under way and stops at that cell's centre; a next cell
+  granted while it is still driving into its cell is driven on to without a stop. The robot's
   onboard follower (sim.follower, 50 Hz) drives it; the keep-out reflex of MissionTask (a UGV
-  brakes while another stands in its lane) stays on board, as on a real robot. A UGV driven by
+  brakes while another stands in its lane) stays on board, as on a real robot, with the
+  imminent-contact lane (``_lane``) for a robot driven cell by cell. A UGV driven by
   a learned policy or the GA takes the route as its approximate path: its onboard local planner
   (MissionTask's, fed by the robot's LiDAR map in this process) picks each next cell.
 - **Synchronisation.** After publishing the states of a sync point (sim time t) the world waits
@@ -84,12 +88,19 @@ class WorldConfig:
         ack_timeout_s: wall seconds the world waits for an agent's ack at a sync point.
         startup_timeout_s: wall seconds for every agent to declare its token and ack sync point 0.
         orphan_grace_s: tasks left with no live holder for this long end the run as unassignable.
+        arrive_m: metres: a UGV driven cell by cell is reported in the cell it was sent to once its
+            centre is this close to that cell's centre (before: in the cell it is leaving). Its
+            footprint (0.33 m from centre to corner) then stays 0.08 m clear of a robot standing at
+            a neighbouring cell's centre (1 m cells: 1 - 0.2 - 2 x 0.33), and the follower has not
+            yet stopped (about 0.45 m/s left at 0.5 m/s^2), so a next cell granted now is driven on
+            to without a stop.
     """
 
     sync_s: float = 0.1
     ack_timeout_s: float = 5.0
     startup_timeout_s: float = 180.0
     orphan_grace_s: float = 15.0
+    arrive_m: float = 0.2
 
 
 class WorldParticipant(MissionTask):
@@ -128,6 +139,11 @@ class WorldParticipant(MissionTask):
         self._kill_wall: dict[str, float] = {}
         self._cell_driven: set[str] = set()  # robots whose agent sends NextCellCommand (CBCA)
         self._cell_target: dict[str, tuple[float, float]] = {}
+        self._cell_from: dict[str, tuple[int, int]] = {}  # the cell a cell-driven UGV is leaving
+        self._reported: dict[str, tuple[int, int]] = {}  # the cell in its last RobotState
+        self._move_t0: dict[str, float] = {}  # sim s at which its current move was commanded
+        self.cell_moves: list[float] = []  # sim s from command to arrival of every finished cell move
+        self.pipelined = 0  # cell moves begun while the robot was still driving into its last cell
         self.same_cell: list[dict] = []
         self.plane = plane
         self.wcfg = config or WorldConfig()
@@ -281,6 +297,16 @@ class WorldParticipant(MissionTask):
         tw = world.twist(name)
         x, y = float(p.position[0]), float(p.position[1])
         cell = self._cell_here(world, name) if st.kind == "ugv" else self.grid.cell_of(x, y)
+        target = self._cell_target.get(name)
+        if target is not None:  # cell by cell: the cell it leaves until it has reached the next
+            if math.hypot(x - target[0], y - target[1]) <= self.wcfg.arrive_m:
+                cell = self.grid.cell_of(*target)
+                t0 = self._move_t0.pop(name, None)
+                if t0 is not None:
+                    self.cell_moves.append(world.time_s - t0)
+            else:
+                cell = self._cell_from.get(name, cell)
+        self._reported[name] = (int(cell[0]), int(cell[1]))
         return RobotState(
             t=round(world.time_s, 6),
             sender="world",
@@ -349,18 +375,21 @@ class WorldParticipant(MissionTask):
             if st.bundle:
                 self.first_bundles.setdefault(name, list(st.bundle))
             xy = [(float(x), float(y)) for x, y in cmd.waypoints]
-            if not xy and st.bundle and name in self._cell_driven:
+            if not xy and name in self._cell_driven:
                 return  # tasks only: its CBCA brain drives it cell by cell (NextCellCommand)
-        elif cmd.hold:
-            xy = []
+        elif cmd.hold:  # a move under way is finished: the follower stops at the cell's centre
             self._cell_driven.add(name)
-            self._cell_target.pop(name, None)
+            return
         else:
             self._cell_driven.add(name)
             target = center_of(cmd.cell[0], cmd.cell[1], self.grid.cell_size)
-            if self._cell_target.get(name) == target and f.route is not None:
+            if self._cell_target.get(name) == target and (f.route is not None or st.paused_route):
                 return  # already on its way there
+            if not f.done and f.route is not None:
+                self.pipelined += 1  # granted on before it stopped: it drives on without a stop
+            self._cell_from[name] = self._reported.get(name, self._cell_here(world, name))
             self._cell_target[name] = target
+            self._move_t0[name] = world.time_s
             xy = [target]
         if name in self.policies and isinstance(cmd, RouteCommand):
             self._policy_route(world, name, xy)
@@ -376,6 +405,17 @@ class WorldParticipant(MissionTask):
             pos = world.pose(name).position
             st.route_xy = [(float(pos[0]), float(pos[1])), *xy]
             self._emit(world.time_s, "path", {"agent": name, "xy": st.route_xy})
+
+    def _lane(self, name: str) -> tuple[float, float]:
+        """Keep-out lane: a UGV that CBCA over messages drives brakes only for imminent contact.
+
+        Its agents never let it enter a cell another robot stands in or cut that cell's corner, so
+        the in-process lane (1.3 m ahead, 0.6 m across) would veto granted moves past robots in
+        neighbouring cells; MissionConfig.contact_distance_m / contact_lane_m have the numbers.
+        """
+        if name in self._cell_driven:
+            return self.cfg.contact_distance_m, self.cfg.contact_lane_m
+        return super()._lane(name)
 
     def _policy_route(self, world: World, name: str, xy: list[tuple[float, float]]) -> None:
         """A policy UGV's route is its approximate path: the onboard policy picks each next cell.
@@ -505,6 +545,12 @@ class WorldParticipant(MissionTask):
             "done_twice": list(self.done_twice),
             "same_cell": list(self.same_cell),
             "cell_driven": sorted(self._cell_driven),
+            "cell_moves": {
+                "moves": len(self.cell_moves),
+                "pipelined": self.pipelined,
+                "mean_s": round(float(np.mean(self.cell_moves)), 3) if self.cell_moves else None,
+                "max_s": round(max(self.cell_moves), 3) if self.cell_moves else None,
+            },
             "killed": {n: round(t, 3) for n, t in self.killed.items()},
             "detections": dict(self.detections),
         }
