@@ -14,14 +14,14 @@ A mission.distributed.node.Brain (what sim.distributed.agent_node runs in each a
   cells of mission.legs.LegPlanner.route from its cell (tasks A* cannot reach are dropped from the route).
 - **Collision avoidance** (two or more A*-driven UGVs; ``setup["cbca"] = False`` turns it off,
   leaving the onboard keep-out reflex): such a UGV's brain also holds a
-  mission.distributed.cbca_agent.CbcaAgent, ticking every mission tick (cell size / the slowest
-  UGV's speed, as in process). Its RouteCommand then carries the tasks and no waypoints, and the
-  CbcaAgent drives the robot cell by cell (NextCellCommand: move or hold). A new route enters the
-  CbcaAgent's plan at the start of its next tick (never inside a tick, whose decision was made on
-  the old plan); without tasks its plan is its cell, so a parked UGV is still avoided. UGVs
-  driven by a learned policy or the GA are outside this CBCA: their route is the approximate
-  path of their onboard local planner (sim.distributed.world_node), and the onboard keep-out
-  reflex is all that keeps them apart.
+  mission.distributed.cbca_agent.CbcaAgent, ticking every half mission tick (cell size / the
+  slowest UGV's speed / 2; a move spans several ticks). Its RouteCommand then carries the tasks
+  and no waypoints, and the CbcaAgent drives the robot cell by cell (NextCellCommand: move or
+  hold). A new route enters the CbcaAgent's plan at the start of its next tick (never inside a
+  tick, whose decision was made on the old plan); without tasks its plan is its cell, so a
+  parked UGV is still avoided. UGVs driven by a learned policy or the GA are outside this CBCA:
+  their route is the approximate path of their onboard local planner
+  (sim.distributed.world_node), and the onboard keep-out reflex is all that keeps them apart.
 - The agent builds its grid itself from the scenario (mission.plan.load_terrain / build_grid with
   the scenario's seed), as every robot loaded with the same mission file would.
 """
@@ -112,7 +112,9 @@ class MissionBrain:
                 danger_radius=sc.avoidance.danger_radius,
                 window=sc.avoidance.window,
                 run=self.run,
-                tick_s=self.grid.cell_size / min(a.speed for a in ugvs),
+                # half a cell's time at speed: a move spans ticks (CbcaAgent.committed), and a
+                # shorter tick decides the next cell sooner after the robot arrives
+                tick_s=self.grid.cell_size / min(a.speed for a in ugvs) / 2,
             )
             self.period_s = self.cbca.period_s
         self.agreements: list[float] = []  # sim s of every agreement this agent saw

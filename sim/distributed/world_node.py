@@ -90,17 +90,18 @@ class WorldConfig:
         orphan_grace_s: tasks left with no live holder for this long end the run as unassignable.
         arrive_m: metres: a UGV driven cell by cell is reported in the cell it was sent to once its
             centre is this close to that cell's centre (before: in the cell it is leaving). Its
-            footprint (0.33 m from centre to corner) then stays 0.08 m clear of a robot standing at
-            a neighbouring cell's centre (1 m cells: 1 - 0.2 - 2 x 0.33), and the follower has not
-            yet stopped (about 0.45 m/s left at 0.5 m/s^2), so a next cell granted now is driven on
-            to without a stop.
+            footprint (0.33 m from centre to corner) then reaches at most 0.18 m into the cell it
+            leaves (1 m cells), which a robot granted that cell reaches only after crossing from
+            its own cell's centre, and the follower has not yet stopped (about 0.6 m/s left at its
+            0.5 m/s^2 onto the goal), so a next cell granted soon is driven on to without a stop
+            (docs/distributed.md, "Cell execution").
     """
 
     sync_s: float = 0.1
     ack_timeout_s: float = 5.0
     startup_timeout_s: float = 180.0
     orphan_grace_s: float = 15.0
-    arrive_m: float = 0.2
+    arrive_m: float = 0.35
 
 
 class WorldParticipant(MissionTask):
