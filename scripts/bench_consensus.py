@@ -30,7 +30,7 @@ from mission.astar import astar  # noqa: E402
 from mission.bids import euclidean  # noqa: E402
 from mission.cbca_instances import make_instance  # noqa: E402
 from mission.cbca_run import run_cbca  # noqa: E402
-from mission.conflicts import executed_conflicts  # noqa: E402
+from mission.conflicts import executed_conflicts, executed_corner_cuts  # noqa: E402
 from mission.distributed.network import NetworkSpec  # noqa: E402
 from mission.distributed.team import run_async_iaca, run_cbca_over_messages  # noqa: E402
 from mission.iaca import run_iaca  # noqa: E402
@@ -106,7 +106,7 @@ def bench_cbca(seeds: int, ugvs: tuple[int, ...] = (4, 6)) -> dict:
     for n_agents in ugvs:
         for label in ("ideal", "delay + 30 % loss"):
             spec = NETWORKS[label]
-            conflicts = finished = total = step_outs = 0
+            conflicts = corner_cuts = finished = total = step_outs = 0
             ratio, stalled = [], []
             for layout in ("open", "corridor", "crossing", "swap"):
                 for seed in range(seeds):
@@ -122,6 +122,7 @@ def bench_cbca(seeds: int, ugvs: tuple[int, ...] = (4, 6)) -> dict:
                     ref = run_cbca(inst.blocked, paths, danger_radius=3, window=5)
                     total += 1
                     conflicts += len(executed_conflicts(res.timed_paths))
+                    corner_cuts += len(executed_corner_cuts(res.timed_paths))
                     finished += res.finished
                     step_outs += res.step_outs
                     if not res.finished:
@@ -133,6 +134,7 @@ def bench_cbca(seeds: int, ugvs: tuple[int, ...] = (4, 6)) -> dict:
                 "network": label,
                 "instances": total,
                 "executed_conflicts": conflicts,
+                "corner_cuts": corner_cuts,
                 "finished": finished,
                 "not_finished": stalled,
                 "step_outs": step_outs,

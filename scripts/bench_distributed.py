@@ -14,7 +14,7 @@ lossy network (``--loss``, ``--latency-ms``, ``--jitter-ms``) for the distribute
 pids, tasks, allocation, consensus time, messages).
 
 Run: ``nice -n 10 .venv/bin/python -m scripts.bench_distributed [--cbca] [--out out/bench_distributed.json]``
-or ``... --default [--lidar]``.
+or ``... --default [--lidar | --astar]``.
 """
 
 from __future__ import annotations
@@ -113,16 +113,26 @@ def run_once(text: str, out: Path) -> dict:
     res["late_acks"] = s.get("distributed", {}).get("sync", {}).get("late_acks")
     res["allocation"] = s.get("allocation")
     res["min_ugv_separation_m"] = s.get("min_ugv_separation_m")
+    res["ugv_collisions"] = sum(int(a.get("collisions") or 0) for a in s["agents"].values())
+    res["keep_out_stops"] = (s.get("cbca") or {}).get("keep_out_stops")
+    res["cell_moves"] = s.get("distributed", {}).get("cell_moves")
     return res
 
 
-def default_mission(out: Path, sensing: bool) -> dict:
-    """The built-in default mission in process and with ``transport = "zenoh"``; key figures of both."""
+def default_mission(out: Path, sensing: bool, astar: bool = False) -> dict:
+    """The built-in default mission in process and with ``transport = "zenoh"``; key figures of both.
+
+    ``astar``: its UGVs driven by A* instead of their controller (under CBCA over messages when
+    distributed).
+    """
     from dataclasses import replace
 
     from sim.episode import RunOptions, builtin_scenario, run_mission
 
     base = builtin_scenario()
+    if astar:
+        agents = tuple(replace(a, controller="astar") if a.kind == "ugv" else a for a in base.agents)
+        base = replace(base, agents=agents)
     zen = replace(base, comm=replace(base.comm, network=replace(base.comm.network, transport="zenoh")))
     opts = RunOptions(render=False, quiet=True, sensing=sensing)
     res = {}
@@ -159,10 +169,11 @@ def main() -> None:
     p.add_argument("--cbca-limit-s", type=float, default=900.0, help="sim-time limit of that run")
     p.add_argument("--default", action="store_true", help="only the built-in default mission, both ways")
     p.add_argument("--lidar", action="store_true", help="with --default: sensing on (policy UGVs need it)")
+    p.add_argument("--astar", action="store_true", help="with --default: its UGVs driven by A* (and CBCA)")
     args = p.parse_args()
     if args.default:
         with tempfile.TemporaryDirectory() as tmp:
-            res = default_mission(Path(tmp), args.lidar)
+            res = default_mission(Path(tmp), args.lidar, args.astar)
         print(json.dumps(res, indent=1))
         if args.out is not None:
             args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -193,6 +204,10 @@ def main() -> None:
         results["wall_ratio_zenoh_over_inprocess"] = round(b["wall_s"] / a["wall_s"], 3)
         results["same_allocation"] = a["allocation"] == b["allocation"]
         print("wall ratio zenoh / inprocess:", results["wall_ratio_zenoh_over_inprocess"])
+        if "zenoh_cbca" in results:
+            ratio = round(results["zenoh_cbca"]["wall_s"] / a["wall_s"], 3)
+            results["wall_ratio_zenoh_cbca_over_inprocess"] = ratio
+            print("wall ratio zenoh with CBCA over messages / inprocess:", ratio)
         print("same allocation:", results["same_allocation"])
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
