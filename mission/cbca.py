@@ -356,7 +356,7 @@ class CbcaState:
                     movers = [k for k in (i, j) if nxt[k] != cur[k]]
                     if not movers:  # two robots reported in one cell: nothing a hold can fix
                         continue
-                    y = min(self._holders(cur, nxt, i, j, movers), key=self._key)
+                    y = min(movers, key=self._key)
                     if worst is None or self._key(y) < self._key(worst):
                         worst = y
             if worst is None:
@@ -368,10 +368,6 @@ class CbcaState:
             self.events.append(CbcaEvent(self.tick, "hold", (i,), cur[i]))
         self._age(held)
         return nxt
-
-    def _holders(self, cur: list[Cell], nxt: list[Cell], i: int, j: int, movers: list[int]) -> list[int]:
-        """The movers of the conflicting pair ``i``, ``j`` the safety net may hold (the lowest key is)."""
-        return movers
 
     def _age(self, held: set[int]) -> None:
         """Promote an agent held ``PATIENCE`` ticks in a row above every frozen key (aging).

@@ -55,13 +55,15 @@ def corner_cells(a0: Cell, a1: Cell) -> tuple[Cell, ...]:
 def corner_conflict(a0: Cell, a1: Cell, b0: Cell, b1: Cell) -> str | None:
     """:func:`move_conflict`, else ``"corner"``: a diagonal with the other robot in a corner cell.
 
-    The other robot is in one of the diagonal's two corner cells at the tick's start or end.
+    The other robot ends the tick in one of the diagonal's two corner cells (it stands there or
+    enters it). One that starts there and leaves is no conflict of the two moves: it is like a cell
+    being vacated, which CBCA over messages never enters in the same tick (its filter holds a
+    diagonal past a robot's current cell, mission.distributed.cbca_agent).
     """
     kind = move_conflict(a0, a1, b0, b1)
     if kind is not None:
         return kind
-    ca, cb = corner_cells(a0, a1), corner_cells(b0, b1)
-    if b0 in ca or b1 in ca or a0 in cb or a1 in cb:
+    if b1 in corner_cells(a0, a1) or a1 in corner_cells(b0, b1):
         return "corner"
     return None
 

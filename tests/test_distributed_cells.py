@@ -19,7 +19,7 @@ import pytest
 from mission.cbca import CbcaState
 from mission.conflicts import corner_cells, corner_conflict, executed_conflicts, executed_corner_cuts
 from mission.distributed.cbca_agent import COMMITTED, CbcaAgent
-from mission.distributed.cbca_unjam import Picture
+from mission.distributed.cbca_unjam import Picture, wait_cycle
 from mission.distributed.messages import NextCellCommand, RobotState
 from mission.distributed.team import run_cbca_over_messages
 
@@ -31,7 +31,7 @@ def test_corner_cells_and_corner_conflicts():
     assert corner_cells((0, 0), (0, 1)) == () and corner_cells((2, 2), (2, 2)) == ()
     assert corner_conflict((0, 0), (1, 1), (1, 0), (1, 0)) == "corner"  # a robot standing in a corner
     assert corner_conflict((0, 0), (1, 1), (2, 0), (1, 0)) == "corner"  # ... or entering one
-    assert corner_conflict((0, 0), (1, 1), (1, 0), (2, 0)) == "corner"  # ... or leaving one
+    assert corner_conflict((0, 0), (1, 1), (1, 0), (2, 0)) is None  # leaving one: the filter's rule
     assert corner_conflict((1, 0), (1, 0), (0, 0), (1, 1)) == "corner"  # either way round
     assert corner_conflict((0, 0), (1, 1), (0, 1), (1, 0)) == "cross"
     assert corner_conflict((0, 0), (1, 1), (2, 2), (2, 3)) is None
@@ -46,6 +46,25 @@ def test_a_picture_plans_round_a_robot_in_a_corner_cell_the_in_process_state_cut
     pic = Picture(blocked, paths, danger_radius=2, window=4)
     nxt = pic.step()[0]
     assert nxt != (2, 1) and (2, 0) not in corner_cells((1, 0), nxt) and nxt != (2, 0)
+
+
+def test_a_diagonal_held_by_a_robot_in_its_corner_cell_waits_for_that_robot():
+    # 0 intends a diagonal past 1; 1 waits for 2's cell, 2 for 3's, 3 for 0's: a wait-for cycle
+    cells = {0: (1, 0), 1: (1, 1), 2: (2, 1), 3: (2, 0)}
+    intents = {0: (0, 1), 1: (2, 1), 2: (2, 0), 3: (1, 0)}
+    assert wait_cycle(0, cells, intents) == [0, 1, 2, 3]
+    assert wait_cycle(0, cells, {**intents, 0: (0, 0)}) is None  # a straight move to a free cell
+
+
+def test_an_8_ugv_jam_in_a_crossing_round_a_corner_wait_is_broken():
+    from mission.astar import astar
+    from mission.cbca_instances import make_instance
+
+    inst = make_instance(np.random.default_rng(18), layout="crossing", size=12, n_agents=8)
+    paths = [astar(inst.blocked, s, g).cells for s, g in zip(inst.starts, inst.goals, strict=True)]
+    res = run_cbca_over_messages(inst.blocked, paths, danger_radius=3, window=5)
+    assert res.finished and res.step_outs >= 1  # measured: stuck for good without the corner wait
+    assert executed_conflicts(res.timed_paths) == [] and executed_corner_cuts(res.timed_paths) == []
 
 
 @pytest.mark.parametrize("lossy", [False, True])

@@ -8,7 +8,7 @@ cycle from what the agents announced and picks, identically on every member that
 shares, the one that breaks it:
 
 - :func:`wait_cycle`: the members of the cycle of *waits-for* edges (``a`` intends the cell ``b``
-  stands in) through one agent, or None;
+  stands in, or a diagonal past it) through one agent, or None;
 - :func:`breaker`: the lowest announced key among the members that have a free neighbour cell;
 - :class:`Picture`: the CBCA state of one agent's neighbourhood (itself agent 0) with
   :meth:`Picture.step_out`, CBCA's own windowed A* repair that must leave the current cell next
@@ -36,7 +36,9 @@ def wait_cycle(me: int, cells: Mapping[int, Cell], intents: Mapping[int, Cell]) 
     """The agents of the wait-for cycle through ``me`` (in order, ``me`` first), or None.
 
     ``cells``: agent -> the cell it stands in; ``intents``: agent -> the cell it intends to enter
-    (its own cell: it waits for nobody). ``a`` waits for ``b`` when ``intents[a]`` is ``b``'s cell.
+    (its own cell: it waits for nobody). ``a`` waits for ``b`` when ``intents[a]`` is ``b``'s cell,
+    or when ``a`` intends a diagonal move and ``b`` stands in a cell whose corner it cuts (the
+    first of :func:`mission.conflicts.corner_cells` that is occupied).
     """
     at = {c: a for a, c in cells.items()}
     seen = [me]
@@ -46,6 +48,8 @@ def wait_cycle(me: int, cells: Mapping[int, Cell], intents: Mapping[int, Cell]) 
         if nxt is None or nxt == cells.get(a):
             return None
         b = at.get(nxt)
+        if b is None:
+            b = next((at[q] for q in corner_cells(cells[a], nxt) if q in at), None)
         if b is None:
             return None
         if b == me:
@@ -107,36 +111,25 @@ def _diagonals_past(q: Cell) -> list[tuple[Cell, Cell]]:
 class Picture(CbcaState):
     """One agent's CBCA picture of its neighbourhood: agent 0 is the agent itself.
 
-    Unlike the in-process CbcaState it counts corner conflicts (a diagonal move with a robot in a
-    corner cell at the move's start or end) as conflicts, repairs round them and holds for them.
+    Unlike the in-process CbcaState it counts corner conflicts (a diagonal move with a robot ending
+    the tick in a corner cell) as conflicts, repairs round them and holds for them.
     """
 
     conflict_rule = staticmethod(corner_conflict)
 
-    def _holders(self, cur: list[Cell], nxt: list[Cell], i: int, j: int, movers: list[int]) -> list[int]:
-        """The movers whose hold resolves the conflict, else both.
-
-        A robot leaving a diagonal's corner cell does not: held, it would stand there.
-        """
-        ok = []
-        for k in movers:
-            trial = list(nxt)
-            trial[k] = cur[k]
-            if self.conflict_rule(cur[i], trial[i], cur[j], trial[j]) is None:
-                ok.append(k)
-        return ok or movers
-
     def _deconflict(self, nb: Mapping[int, list[int]]) -> None:
-        """First re-plan each agent whose next move cuts the corner of a neighbour's current cell.
+        """First re-plan each agent whose next move cuts the corner of a neighbour that stays put.
 
-        Whatever the keys: the neighbour cannot leave its cell before the tick, so only the diagonal
-        mover can resolve it (around everyone's shared cells). Then CbcaState's rounds.
+        Whatever the keys: a robot parked in the corner cell (a finished one, say) would hold the
+        diagonal mover for ever, so the mover goes round it (around everyone's shared cells). Then
+        CbcaState's rounds.
         """
         cur = self.cells()
+        stays = {cur[j] for j in range(self.n) if len(self.plans[j]) == 1 or self.plans[j][1] == cur[j]}
         for i in range(self.n):
             p = self.plans[i]
             corners = corner_cells(p[0], p[1]) if len(p) > 1 else ()
-            if any(cur[j] in corners for j in nb[i]):
+            if any(cur[j] in corners and cur[j] in stays for j in nb[i]):
                 self._replan(i, nb[i])
         super()._deconflict(nb)
 
