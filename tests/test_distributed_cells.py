@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 import pytest
+from run_scenarios import scenario_text
 
 from mission.cbca import CbcaState
 from mission.conflicts import corner_cells, corner_conflict, executed_conflicts, executed_corner_cuts
@@ -125,29 +126,8 @@ def test_an_agent_between_two_cells_finishes_its_move_with_the_top_key():
 
 # -- world level --------------------------------------------------------------------------------
 
-TILE = """
-name = "cells"
-seed = 3
-[terrain]
-source = "flat"
-size = [10, 10]
-[run]
-time_limit_s = 30.0
-[[agents]]
-name = "ugv1"
-kind = "ugv"
-start = [2.5, 2.5]
-speed = 1.5
-[[agents]]
-name = "ugv2"
-kind = "ugv"
-start = [{x2}, 2.5]
-speed = 1.5
-[[tasks]]
-name = "t"
-kind = "ugv"
-position = [8.5, 6.5]
-"""
+# two UGVs on a flat 10 x 10 m tile, ugv2 at x = {x2} m (a str.format template)
+TILE = scenario_text("cells_tile")
 
 
 def _world(x2=8.5, **mission):
