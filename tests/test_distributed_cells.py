@@ -57,14 +57,20 @@ def test_a_diagonal_held_by_a_robot_in_its_corner_cell_waits_for_that_robot():
     assert wait_cycle(0, cells, {**intents, 0: (0, 0)}) is None  # a straight move to a free cell
 
 
-def test_an_8_ugv_jam_in_a_crossing_round_a_corner_wait_is_broken():
+@pytest.mark.parametrize(
+    ("layout", "seed"),
+    # measured: stuck for good without the corner wait (crossing 18), and with it while a member's
+    # step-out could take the free cell another member intends (open 20)
+    [("crossing", 18), ("open", 20)],
+)
+def test_8_ugv_jams_round_a_corner_wait_are_broken(layout, seed):
     from mission.astar import astar
     from mission.cbca_instances import make_instance
 
-    inst = make_instance(np.random.default_rng(18), layout="crossing", size=12, n_agents=8)
+    inst = make_instance(np.random.default_rng(seed), layout=layout, size=12, n_agents=8)
     paths = [astar(inst.blocked, s, g).cells for s, g in zip(inst.starts, inst.goals, strict=True)]
     res = run_cbca_over_messages(inst.blocked, paths, danger_radius=3, window=5)
-    assert res.finished and res.step_outs >= 1  # measured: stuck for good without the corner wait
+    assert res.finished and res.step_outs >= 1
     assert executed_conflicts(res.timed_paths) == [] and executed_corner_cuts(res.timed_paths) == []
 
 

@@ -296,8 +296,8 @@ class CbcaAgent:
 
         From the tick ``k - 1`` shares (only those: a cycle then means none of its members could move,
         so all still stand where they announced) and this agent's own held intention. The breaker is
-        the member with the lowest announced key that has a free neighbour cell (no robot known there);
-        members holding the same shares pick the same one.
+        the member with the lowest announced key that has a free neighbour cell (no robot known there,
+        no member's intention); members holding the same shares pick the same one.
         """
         if self.tick != k - 1 or self.intent == self.cell:
             return None
@@ -310,7 +310,9 @@ class CbcaAgent:
         cycle = wait_cycle(self.index, cells, intents)
         if cycle is None:
             return None
-        occupied = {self.cell} | {last for _seen, last in self.known.values()}
+        # the members' intentions too: a member held by a robot in its corner cell intends a free
+        # cell, which the others' step-out must leave to it
+        occupied = {self.cell} | {last for _seen, last in self.known.values()} | {intents[m] for m in cycle}
         if breaker(cycle, keys_, cells, self.blocked, occupied) != self.index:
             return None
         return [cells[m] for m in cycle if m != self.index]
