@@ -14,11 +14,12 @@ A mission.distributed.node.Brain (what sim.distributed.agent_node runs in each a
   cells of mission.legs.LegPlanner.route from its cell (tasks A* cannot reach are dropped from the route).
 - **Collision avoidance** (two or more A*-driven UGVs; ``setup["cbca"] = False`` turns it off,
   leaving the onboard keep-out reflex): such a UGV's brain also holds a
-  mission.distributed.cbca_agent.CbcaAgent, ticking every mission tick (cell size / the slowest
-  UGV's speed, as in process). Its RouteCommand then carries the tasks and no waypoints, and the
-  CbcaAgent drives the robot cell by cell (NextCellCommand: move or hold). A new route enters the
-  CbcaAgent's plan at the start of its next tick (never inside a tick, whose decision was made on
-  the old plan); without tasks its plan is its cell, so a parked UGV is still avoided.
+  mission.distributed.cbca_agent.CbcaAgent, ticking every half mission tick (cell size / the
+  slowest UGV's speed / 2; a move spans several ticks). Its RouteCommand then carries the tasks
+  and no waypoints, and the CbcaAgent drives the robot cell by cell (NextCellCommand: move or
+  hold). A new route enters the CbcaAgent's plan at the start of its next tick (never inside a
+  tick, whose decision was made on the old plan); without tasks its plan is its cell, so a
+  parked UGV is still avoided.
 - **Policy UGVs** (a learned policy: sim.distributed.onboard_policy): the brain builds the robot's
   local map from the world's LidarScans and runs the policy itself. Its route is the approximate
   path the policy's subgoals lie on (its RouteCommand carries only the tasks); the policy's next
@@ -140,7 +141,9 @@ class MissionBrain:
                 danger_radius=sc.avoidance.danger_radius,
                 window=sc.avoidance.window,
                 run=self.run,
-                tick_s=self.grid.cell_size / min(a.speed for a in ugvs),
+                # half a cell's time at speed: a move spans ticks (CbcaAgent.committed), and a
+                # shorter tick decides the next cell sooner after the robot arrives
+                tick_s=self.grid.cell_size / min(a.speed for a in ugvs) / 2,
             )
             self.period_s = self.cbca.period_s
             if self.onboard is not None:
@@ -259,7 +262,7 @@ class MissionBrain:
         """
         cb, ob = self.cbca, self.onboard
         assert cb is not None and ob is not None
-        cell = _cell(cb.cell)
+        cell = _cell(cb.anchor)  # where it stands, or the cell it is moving into (committed)
         if not ob.tasks:
             cb.plan, cb.todo = [cell], []
             return
@@ -282,7 +285,10 @@ class MissionBrain:
             return []
         if not ob.fresh and self._target is not None and not ob.reached(st.position, self._target):
             return []
-        cell, key = _cell(st.cell), keys.command(self.run, self.name)
+        # the world reports the cell being left until the robot is within arrive_m of the next centre;
+        # once within policy_reach_m of its target the robot is deciding from that target's cell
+        here = self.grid.cell_of(*self._target) if self._target is not None else st.cell
+        cell, key = _cell(here), keys.command(self.run, self.name)
         if ob.is_ga:
             pt = ob.point(cell, (float(st.position[0]), float(st.position[1])))
             if pt is None:
@@ -307,7 +313,7 @@ class MissionBrain:
             reached = self._policy_route(here, todo)
             return RouteCommand(t=now, sender=self.name, robot=self.name, waypoints=(), tasks=reached)
         if self.kind == "ugv" and self.cbca is not None:  # CBCA drives it cell by cell
-            here = _cell(self.cbca.cell)
+            here = self.cbca.anchor  # where it stands, or the cell it is moving into
             goals = [(n, self.grid.cell_of(*self.tasks[n].position)) for n in todo]
             cells, reached, _dropped, _ = self.legs.route(here, goals)
             self._pending = (cells, [g for n, g in goals if n in reached])
