@@ -93,13 +93,16 @@ def test_same_seed_same_evaluation_episodes(untrained_a2c):
     assert evaluate(pol, **kw)["episodes"] == evaluate(pol, **kw)["episodes"]
 
 
-def test_shipped_a2c_on_a_tile_it_was_not_trained_on():
-    weights = WEIGHTS_DIR / "a2c.zip"
-    assert weights.is_file(), "the A2C weights must ship in policies/weights/"
+@pytest.mark.parametrize("file", ["a2c.zip", "a2c_thesis.zip"])
+def test_shipped_a2c_on_a_tile_it_was_not_trained_on(file):
+    """The default A2C and the thesis run it was fine-tuned from both ship, load and keep their card."""
+    weights = WEIGHTS_DIR / file
+    assert weights.is_file(), f"the A2C weights {file} must ship in policies/weights/"
     card = json.loads(weights.with_suffix(".json").read_text())
     size = int(card["size"])
     figure = card["eval"]["stochastic"]["success_rate"]
-    pol = load_policy("a2c")
+    pol = load_policy("a2c", None if file == "a2c.zip" else weights)
+    assert pol.variant == card["variant"] == "thesis"
     res = evaluate(pol, source="eval", size=size, episodes=20, seed=2026, deterministic=False)
     rand = evaluate(
         load_policy("random"), source="eval", size=size, episodes=20, seed=2026, deterministic=False
