@@ -440,7 +440,9 @@ class _ProgressCallback:
         return WallLimit()
 
 
-def _train_sb3(cfg: TrainConfig, out: Path, quiet: bool, make_env: EnvMaker | None = None) -> Path:
+def _train_sb3(
+    cfg: TrainConfig, out: Path, quiet: bool, make_env: EnvMaker | None = None
+) -> tuple[Path, int]:
     import torch
     from stable_baselines3 import A2C, DQN
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
@@ -507,7 +509,9 @@ def _train_sb3(cfg: TrainConfig, out: Path, quiet: bool, make_env: EnvMaker | No
     path = out / "model.zip"
     with finalising(), atomic_path(path) as tmp:
         model.save(str(tmp))
-    return path
+    # the steps this run took: fewer than asked when --max-wall-s stopped it (learn() counts from 0,
+    # also for an --init model)
+    return path, int(model.num_timesteps)
 
 
 def train(
@@ -535,7 +539,10 @@ def train(
     TerrainNavEnv(cfg.nav()).reset(seed=cfg.seed)  # fail fast on a bad config or missing tiles
     out = prepare_out_dir(out_dir)
     t0 = time.perf_counter()
-    model_path = _train_q(cfg, out, quiet) if cfg.algo == "q" else _train_sb3(cfg, out, quiet, make_env)
+    if cfg.algo == "q":
+        model_path, trained = _train_q(cfg, out, quiet), cfg.steps
+    else:
+        model_path, trained = _train_sb3(cfg, out, quiet, make_env)
     wall = time.perf_counter() - t0
     mon = read_monitor(out / "monitor.csv")
     sb3_evals = cfg.algo != "q" and cfg.eval_freq > 0
@@ -559,7 +566,8 @@ def train(
         "variant": cfg.variant,
         "size": cfg.size,
         "seed": cfg.seed,
-        "steps": cfg.steps,
+        "steps": trained,
+        "steps_requested": cfg.steps,
         "wall_s": wall,
         "source": cfg.source,
         "env": _jsonable(cfg.env),

@@ -138,6 +138,25 @@ def test_same_seed_same_model(tmp_path):
     assert np.array_equal(a, b)
 
 
+def test_a_wall_limited_run_records_the_steps_it_took(tmp_path):
+    cfg = TrainConfig(
+        algo="a2c",
+        size=10,
+        steps=100_000,
+        seed=0,
+        n_envs=2,
+        eval_freq=0,
+        checkpoint_freq=0,
+        source="procedural",
+        max_wall_s=0.5,
+    )
+    res = train(cfg, tmp_path / "w", quiet=True)
+    meta = json.loads(res.model_path.with_suffix(".json").read_text())
+    assert meta["steps_requested"] == 100_000
+    assert 0 < meta["steps"] < 100_000  # stopped by the wall limit, and says so
+    assert load_policy("a2c", res.model_path).model.num_timesteps == meta["steps"]
+
+
 def test_summary_convergence_from_monitor_and_validations(tmp_path):
     n = 300
     succ = np.r_[np.zeros(120), np.ones(180)]
