@@ -179,7 +179,8 @@ def _mps_run(tmp_path: Path) -> subprocess.Popen:
     text = text.replace("time_limit_s = 90.0", "time_limit_s = 600.0")
     path = tmp_path / "team.toml"
     path.write_text(text.replace("speed = 1.5", "speed = 0.05"))  # a long run: the test ends it
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    (tmp_path / "tmp").mkdir()
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "TMPDIR": str(tmp_path / "tmp")}
     cmd = [sys.executable, "-m", "scripts.mps", "run", str(path), "--out", str(tmp_path / "out")]
     return subprocess.Popen([*cmd, "--no-render", "--no-lidar", "--quiet"], env=env, stderr=subprocess.PIPE)
 
@@ -206,3 +207,5 @@ def test_mps_run_leaves_no_agent_process_behind(tmp_path, sig):
     while time.monotonic() < deadline and not all(process_gone(k) for k in kids):
         time.sleep(0.05)
     assert all(process_gone(k) for k in kids)
+    # nor anything on disk: the agents' setup and logs were anonymous files (even after SIGKILL)
+    assert sorted(p.name for p in (tmp_path / "tmp").iterdir() if p.name.startswith("mps-")) == []

@@ -2,9 +2,10 @@
 
 Run by sim.distributed.session through sim.distributed.launcher::
 
-    python -m sim.distributed.agent_node --run RUN --connect tcp/127.0.0.1:PORT --name ugv1 --setup SETUP.pkl
+    python -m sim.distributed.agent_node --run RUN --connect tcp/127.0.0.1:PORT --name ugv1 --setup-fd FD
 
-``SETUP.pkl`` (written by the parent) holds the validated scenario, the brain's factory
+``FD`` is a file descriptor inherited from the parent (an anonymous file: nothing on disk; or
+``--setup FILE``, a path, by hand): the pickle of the validated scenario, the brain's factory
 (``module:function``, called with ``(name, setup)``, returning a mission.distributed.node.Brain)
 and the network seed: the mission file every robot is loaded with, never the world's memory. The
 process (docs/distributed.md "Agent process"):
@@ -171,6 +172,20 @@ class AgentProcess:
         self.node.stop()
 
 
+def read_fd(fd: int) -> bytes:
+    """The whole content of file descriptor ``fd`` from offset 0 (``pread``: its shared offset stays)."""
+    size = os.fstat(fd).st_size
+    chunks, at = [], 0
+    while at < size:
+        chunk = os.pread(fd, size - at, at)
+        if not chunk:
+            break
+        chunks.append(chunk)
+        at += len(chunk)
+    os.close(fd)
+    return b"".join(chunks)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point (module docstring); exit 0 at the run's end, 130 on SIGINT/SIGTERM."""
     guard_parent()
@@ -180,12 +195,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--run", required=True)
     p.add_argument("--connect", required=True)
     p.add_argument("--name", required=True)
-    p.add_argument("--setup", type=Path, required=True)
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--setup", type=Path, help="the setup pickle's path")
+    where.add_argument("--setup-fd", type=int, help="an inherited descriptor of the setup pickle")
     args = p.parse_args(argv)
     with interrupts():
         node = None
         try:
-            setup = pickle.loads(args.setup.read_bytes())
+            setup = pickle.loads(args.setup.read_bytes() if args.setup else read_fd(args.setup_fd))
             node = AgentProcess(args.name, args.run, args.connect, setup)
             return node.run()
         except KeyboardInterrupt:

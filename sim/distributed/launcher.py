@@ -23,6 +23,10 @@ Rules (docs/distributed.md "Processes"):
    on Linux; the pipe also covers the parent's death between ``fork`` and the ``prctl``.
 3. The parent's ``close`` is idempotent and also registered with :mod:`atexit`, so an interpreter
    that exits without leaving the ``with`` block (``sys.exit`` in a callback) still ends them.
+4. Nothing a run leaves on disk outlives it: with ``capture=True`` a child's log is an anonymous
+   file (:func:`anonymous_file`: no name in any folder, freed by the kernel when the last process
+   holding it ends, SIGKILL included), read back with :meth:`ProcessGroup.log_tail`; the parent
+   hands the children their setup the same way (``pass_fds``, sim.distributed.session).
 
 Children must be started from the main thread: ``PR_SET_PDEATHSIG`` fires when the *thread* that
 forked the child ends.
@@ -37,6 +41,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Sequence
@@ -73,19 +78,27 @@ class ProcessGroup:
     Args:
         grace_s: seconds between SIGTERM and SIGKILL when the group closes.
         log_dir: where each child's stdout and stderr go (``<name>.log``); None = inherit the
-            parent's stderr and drop stdout.
+            parent's stderr and drop stdout, unless ``capture``.
+        capture: without ``log_dir``, each child's stdout and stderr go into an anonymous file
+            (rule 4), read with :meth:`log_tail`.
         env: extra environment variables for every child.
     """
 
     def __init__(
-        self, *, grace_s: float = 3.0, log_dir: Path | None = None, env: dict[str, str] | None = None
+        self,
+        *,
+        grace_s: float = 3.0,
+        log_dir: Path | None = None,
+        capture: bool = False,
+        env: dict[str, str] | None = None,
     ) -> None:
         self.grace_s = float(grace_s)
         self.log_dir = log_dir
+        self.capture = capture
         self.env = dict(env or {})
         self.children: dict[str, Child] = {}
         self._closed = False
-        self._logs: list = []
+        self._logs: dict[str, Any] = {}
         atexit.register(self.close)
 
     def __enter__(self) -> ProcessGroup:
@@ -94,8 +107,11 @@ class ProcessGroup:
     def __exit__(self, exc_type, exc, tb) -> None:
         self.close()
 
-    def start(self, name: str, argv: Sequence[str]) -> Child:
-        """Start ``sys.executable *argv`` as child ``name`` (RunError if the name is taken or it fails)."""
+    def start(self, name: str, argv: Sequence[str], *, pass_fds: Sequence[int] = ()) -> Child:
+        """Start ``sys.executable *argv`` as child ``name`` (RunError if the name is taken or it fails).
+
+        ``pass_fds``: file descriptors the child inherits under the same numbers.
+        """
         if self._closed:
             raise RunError(f"launcher: cannot start {name!r}: the process group is closed")
         if name in self.children:
@@ -107,8 +123,11 @@ class ProcessGroup:
         err: Any = None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
-            fh = open(self.log_dir / f"{name}.log", "wb")  # closed in close()
-            self._logs.append(fh)
+            fh = open(self.log_dir / f"{name}.log", "w+b")  # closed in close()
+        elif self.capture:
+            fh = anonymous_file()
+        if self.log_dir is not None or self.capture:
+            self._logs[name] = fh
             out = err = fh
         try:
             proc = subprocess.Popen(
@@ -119,6 +138,7 @@ class ProcessGroup:
                 env=env,
                 start_new_session=True,
                 close_fds=True,
+                pass_fds=tuple(pass_fds),
             )
         except OSError as exc:
             raise RunError(f"launcher: could not start {name!r} ({sys.executable}): {exc}") from exc
@@ -141,6 +161,18 @@ class ProcessGroup:
     def exit_codes(self) -> dict[str, int | None]:
         """Name -> return code (None while it runs; negative: the signal that ended it)."""
         return {n: c.proc.poll() for n, c in self.children.items()}
+
+    def log_tail(self, name: str, lines: int = 1) -> list[str]:
+        """The last ``lines`` lines child ``name`` wrote to its log (none without a log)."""
+        fh = self._logs.get(name)
+        if fh is None:
+            return []
+        try:
+            size = os.fstat(fh.fileno()).st_size
+            data = os.pread(fh.fileno(), min(size, 65536), max(0, size - 65536))
+        except (OSError, ValueError):  # closed already
+            return []
+        return data.decode(errors="replace").strip().splitlines()[-lines:] if lines > 0 else []
 
     def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
         """Send ``sig`` to child ``name``'s process group (fault injection; no error if it has ended)."""
@@ -171,9 +203,18 @@ class ProcessGroup:
                 os.killpg(c.pid, signal.SIGKILL)  # the child and anything it started
             with contextlib.suppress(subprocess.TimeoutExpired):
                 c.proc.wait(timeout=5.0)
-        for fh in self._logs:
+        for fh in self._logs.values():
             with contextlib.suppress(OSError):
                 fh.close()
+
+
+def anonymous_file() -> Any:
+    """A read-write binary file with no name in any folder (rule 4): ``tempfile.TemporaryFile``.
+
+    On Linux it is opened with ``O_TMPFILE`` (never linked) or unlinked at once; the kernel frees
+    it when the last descriptor on it closes, whatever ends the processes that hold it.
+    """
+    return tempfile.TemporaryFile()
 
 
 def guard_parent() -> None:

@@ -10,8 +10,11 @@ API::
 
 The parent opens the world's Zenoh session (mission.distributed.zenoh_transport.ZenohTransport)
 listening on a free port of 127.0.0.1: the rendezvous every agent connects to. It writes the
-agents' setup (the scenario and ``extra``) into a private temporary folder, and starts one
-``python -m sim.distributed.agent_node`` per agent. ``pids`` names each agent's process.
+agents' setup (the scenario and ``extra``, pickled) into an anonymous file
+(sim.distributed.launcher.anonymous_file: no name on disk) that every agent inherits as a file
+descriptor (``--setup-fd``), and starts one ``python -m sim.distributed.agent_node`` per agent.
+Their logs are anonymous files too (unless ``log_dir``), so a run killed with SIGKILL leaves
+nothing behind on disk. ``pids`` names each agent's process.
 """
 
 from __future__ import annotations
@@ -19,15 +22,13 @@ from __future__ import annotations
 import contextlib
 import pickle
 import secrets
-import shutil
 import signal
-import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sim.distributed.launcher import ProcessGroup
+from sim.distributed.launcher import ProcessGroup, anonymous_file
 from sim.distributed.wire import ControlPlane
 
 if TYPE_CHECKING:
@@ -61,11 +62,10 @@ class DistributedSession:
         from mission.distributed.zenoh_transport import ZenohTransport
 
         self.run_id = secrets.token_hex(4)
-        self._tmp = Path(tempfile.mkdtemp(prefix="mps-dist-"))
         self.transport = ZenohTransport("world")  # listens on a free loopback port: the rendezvous
         self.plane = ControlPlane(self.transport, self.run_id)
-        self.log_dir = log_dir or self._tmp / "logs"
-        self.group = ProcessGroup(grace_s=grace_s, log_dir=self.log_dir)
+        self.log_dir = log_dir
+        self.group = ProcessGroup(grace_s=grace_s, log_dir=log_dir, capture=log_dir is None)
         self.node: WorldParticipant | None = None
         setup = {
             "scenario": scenario,
@@ -74,12 +74,14 @@ class DistributedSession:
             "run": self.run_id,
             **(extra or {}),
         }
-        path = self._tmp / "setup.pkl"
-        path.write_bytes(pickle.dumps(setup))
+        self._setup = anonymous_file()  # every agent reads it through its inherited descriptor
         try:
+            self._setup.write(pickle.dumps(setup))
+            self._setup.flush()
+            fd = self._setup.fileno()
             for a in scenario.agents:
                 argv = ["-m", "sim.distributed.agent_node", "--run", self.run_id, "--connect", self.endpoint]
-                self.group.start(a.name, [*argv, "--name", a.name, "--setup", str(path)])
+                self.group.start(a.name, [*argv, "--name", a.name, "--setup-fd", str(fd)], pass_fds=[fd])
         except BaseException:
             self.close()
             raise
@@ -131,9 +133,8 @@ class DistributedSession:
         """None while every agent process runs; else which ended and the end of its log."""
         for n, rc in self.group.exit_codes().items():
             if rc is not None:
-                log = self.log_dir / f"{n}.log"
-                tail = log.read_text(errors="replace").strip().splitlines()[-1:] if log.is_file() else []
-                return f"agent process {n!r} ended with status {rc} before the run began: {' '.join(tail)}"
+                tail = " ".join(self.group.log_tail(n))
+                return f"agent process {n!r} ended with status {rc} before the run began: {tail}"
         return None
 
     def add_to_summary(self, summary: dict[str, Any]) -> None:
@@ -177,7 +178,8 @@ class DistributedSession:
                     time.sleep(0.02)
         self.group.close()
         self.transport.close()
-        shutil.rmtree(self._tmp, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            self._setup.close()
 
 
 def transport_of(scenario: Scenario) -> str:
