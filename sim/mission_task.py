@@ -369,12 +369,16 @@ class MissionTask(PolicyDriving, LiveCbca, SituationAssessment):
         st, t = self.agents[name], world.time_s
         x, y = float(pose.position[0]), float(pose.position[1])
         moved = math.hypot(x - st.anchor_xy[0], y - st.anchor_xy[1]) > self.cfg.stuck_radius_m
-        if moved or not st.bundle or st.held:  # keep-out stops count: a robot blocked for good is stuck
+        if moved or not st.bundle or self._cbca_held(name):  # keep-out stops count: blocked for good is stuck
             st.anchor_xy, st.anchor_t = (x, y), t
             return
         if t - st.anchor_t > self.scenario.run.stuck_timeout_s:
             st.stuck = True
             self._fail(world, name, f"stuck for {t - st.anchor_t:.1f} s within {self.cfg.stuck_radius_m} m")
+
+    def _cbca_held(self, name: str) -> bool:
+        """Whether CBCA holds UGV ``name`` now (its time held does not count towards stuck)."""
+        return self.agents[name].held
 
     def _fail(self, world: World, name: str, why: str) -> None:
         st, t = self.agents[name], world.time_s

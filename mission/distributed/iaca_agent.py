@@ -32,6 +32,15 @@ on its own claims and publishes them, time-stamped and versioned, in an ``IacaBi
    the other's claim before the other had heard its, which is a cycle.
 6. **Failures.** When a peer's liveliness token goes, its claims (locked ones included) are
    forgotten and its tasks return to the auction; tasks it reported done stay done.
+7. **Re-auctions** (:meth:`IacaAgent.reauction`; situation assessment, docs/distributed.md).
+   Claims belong to an ``epoch``: 0 is the first auction, k the k-th re-auction. An agent that
+   opens re-auction k (or first hears a message of epoch k above its own) drops its whole bundle,
+   locked tasks included, keeps what it did, and bids again from where it is now (the
+   ``reopen(k)`` callback gives its bid position and the distance of that re-auction) with the
+   room it has left (bundle limit minus tasks done). Messages of an older epoch are stale: their
+   claims are ignored and they never count towards agreement (their ``done`` still counts). So a
+   task locked in epoch k was agreed by every live agent in epoch k, each of which had dropped its
+   older locks first: no task is held by two locks of different epochs.
 
 Equal to the synchronous reference: with bids that never rise as a bundle grows (``Bidder`` keeps
 them diminishing), by induction on the greedy auction's picks, once its first ``k`` picks are
@@ -47,8 +56,8 @@ locked before goes on.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -85,6 +94,7 @@ class IacaAgent:
         run: str,
         per_second: bool | None = None,
         heartbeat_s: float = 0.25,
+        reopen: Callable[[int], tuple[tuple[float, float], DistanceFn | None]] | None = None,
     ) -> None:
         check_discount(discount)
         if not heartbeat_s > 0:
@@ -114,6 +124,10 @@ class IacaAgent:
         self.agreed_at: float | None = None  # sim s: agreement first seen on the current view
         self.last_change_t = 0.0
         self._values: list[np.ndarray] = [self._fresh_bidder().values.copy()]  # bids after bundle[:p]
+        self.reopen = reopen  # epoch k -> (bid position m, distance or None: the same), rule 7
+        self.limit = self.room = me.bundle_limit  # the scenario's bundle limit; slots of this epoch
+        self.epoch, self.epoch_t, self.epoch_by = 0, 0.0, ""
+        self.epochs: list[dict] = []  # per re-auction this agent took part in: when, by whom, outcome
 
     # -- Brain --------------------------------------------------------------------------------------
 
@@ -137,6 +151,8 @@ class IacaAgent:
         self.reports[msg.sender] = msg
         if msg.sender in self.dead:
             return []
+        if msg.epoch > self.epoch:  # a newer re-auction: bid again in it (rule 7)
+            self._enter_epoch(msg.epoch, msg.epoch_t, msg.epoch_by, now)
         acked = old is None or old.version != msg.version
         changed = self._update(now) if acked else False  # same version, same claims
         if changed or acked:
@@ -154,6 +170,36 @@ class IacaAgent:
         self.agreed_at = None
         self._lock_on_agreement(now)
         return [self._report(now)]
+
+    def reauction(self, now: float) -> Outbox:
+        """Open the next re-auction (rule 7): drop the bundle, bid again from here, tell everyone."""
+        self._enter_epoch(self.epoch + 1, now, self.name, now)
+        self._lock_on_agreement(now)
+        return [self._report(now)]
+
+    def _enter_epoch(self, epoch: int, opened_t: float, by: str, now: float) -> None:
+        """Join re-auction ``epoch``: keep what was done, drop every claim, re-bid from the new position."""
+        self.epoch, self.epoch_t, self.epoch_by = int(epoch), float(opened_t), str(by)
+        self.room = self.limit - len(self.done)
+        self.epochs.append({"index": self.epoch, "time_s": opened_t, "by": by, "joined_s": now})
+        where, distance = self.reopen(self.epoch) if self.reopen is not None else (self.me.position, None)
+        here = (float(where[0]), float(where[1]))
+        self.me = replace(self.me, position=here, bundle_limit=max(1, self.room))
+        self.legs = LegCache(distance if distance is not None else self.legs.distance)
+        self.bundle, self.bids, self.locked = [], [], 0
+        self._values = [self._fresh_bidder().values.copy()]
+        self.version += 1
+        self.last_change_t = now
+        self.agreed_at = None
+        self._update(now)
+
+    def estimate_m(self) -> float:
+        """Metres of the locked bundle as bid: the legs from the bid position through it, in order."""
+        total, src, xy = 0.0, -1, self.me.position
+        for j in self.bundle[: self.locked]:
+            total += self.legs.leg(self.me, src, xy, j, self.tasks[j])
+            src, xy = j, self.tasks[j].position
+        return total
 
     def wake(self, now: float) -> Outbox:
         """Heartbeat: re-broadcast the latest claims (repairs lost messages)."""
@@ -200,7 +246,9 @@ class IacaAgent:
         """Best claim per task index among live peers (and this agent): locked first, then bid, id."""
         best: dict[int, _Claim] = {}
         sources = [
-            (self.ids[n], r.bundle, r.bids, r.locked) for n, r in self.reports.items() if n in self.alive
+            (self.ids[n], r.bundle, r.bids, r.locked)
+            for n, r in self.reports.items()
+            if n in self.alive and r.epoch == self.epoch  # older epochs' claims are stale (rule 7)
         ]
         if include_self:
             sources.append(
@@ -233,7 +281,7 @@ class IacaAgent:
             c_bid[j], c_id[j], blocked[j] = c.bid, c.agent_id, c.locked
         for j in self._done_anywhere():
             blocked[j] = True
-        limit = self.me.bundle_limit
+        limit = self.room
         p = self.locked
         bidder: Bidder | None = None
         while p < limit:  # walk the bundle while the greedy choice at each position is unchanged
@@ -266,7 +314,7 @@ class IacaAgent:
     def _agreed(self) -> bool:
         view = {self.name: self.version}
         for n in self.alive:
-            if n not in self.reports:
+            if n not in self.reports or self.reports[n].epoch != self.epoch:
                 return False
             view[n] = self.reports[n].version
         return all(all(self.reports[n].heard.get(k) == v for k, v in view.items()) for n in self.alive)
@@ -283,6 +331,9 @@ class IacaAgent:
             self.agreed_at = None
         if self.agreed_at is None and self._agreed():  # after a lock: at once only when alone
             self.agreed_at = now
+            if self.epochs and self.epochs[-1].get("agreed_s") is None:
+                self.epochs[-1]["agreed_s"] = now
+                self.epochs[-1]["bundle"] = list(self.bundle_names())
         return changed
 
     def _report(self, now: float) -> tuple[str, IacaBids]:
@@ -305,6 +356,9 @@ class IacaAgent:
             heard=heard,
             winners=winners,
             winning_bids=wbids,
+            epoch=self.epoch,
+            epoch_t=self.epoch_t,
+            epoch_by=self.epoch_by,
         )
         return keys.iaca(self.run, self.name), msg
 

@@ -99,9 +99,13 @@ class IacaBids(Message):
     ids the sender completed. ``heard``: agent name -> the latest ``version`` of that agent the
     sender had processed when it made this message (its own included). ``winners``/``winning_bids``:
     the sender's view of the winner of every task id in ascending order ("" and -inf: none).
+    Version 2 adds the re-auction the claims belong to: ``epoch`` (0: the first auction; k: the
+    k-th re-auction), ``epoch_t`` (sim s it was opened) and ``epoch_by`` (the agent that opened
+    it; "" for epoch 0). Claims of an older epoch are stale: receivers ignore them.
     """
 
     SCHEMA: ClassVar[str] = "iaca_bids"
+    VERSION: ClassVar[int] = 2
     version: int = 0
     seq: int = 0
     bundle: tuple[int, ...] = ()
@@ -111,6 +115,9 @@ class IacaBids(Message):
     heard: dict[str, int] = field(default_factory=dict)
     winners: tuple[str, ...] = ()
     winning_bids: tuple[float, ...] = ()
+    epoch: int = 0
+    epoch_t: float = 0.0
+    epoch_by: str = ""
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,10 @@ What the world does (docs/distributed.md "World participant"):
   still on its route, counts in ``done_twice``. A tip-over is a physics fact: the world brakes
   the robot and its state says ``braking``, upon which the agent withdraws. ``agents.fail_at_s``
   kills the agent's *process* (SIGKILL, through ``kill``) at that sim time: the failure the
-  others must detect by liveliness (without ``kill``: treated like a tip-over). Every sync point at
+  others must detect by liveliness (without ``kill``: treated like a tip-over). A UGV that makes no
+  progress for ``run.stuck_timeout_s`` while it has tasks is stuck (MissionTask's rule; time its
+  CBCA brain holds it, the latest NextCellCommand a hold, does not count): it fails like a
+  tip-over, its agent withdraws and the others re-auction its tasks. Every sync point at
   which two UGVs stand in one grid cell is recorded (``same_cell``). The end: ``completed``
   when every task is done; ``unassignable`` when tasks not done have had no live holder for
   ``orphan_grace_s`` of sim time.
@@ -127,6 +130,7 @@ class WorldParticipant(MissionTask):
         self.killed: dict[str, float] = {}
         self._kill_wall: dict[str, float] = {}
         self._cell_driven: set[str] = set()  # robots whose agent sends NextCellCommand (CBCA)
+        self._cbca_hold: dict[str, bool] = {}  # robot -> its latest NextCellCommand was a hold
         self._cell_target: dict[str, tuple[float, float]] = {}
         self.same_cell: list[dict] = []
         self.plane = plane
@@ -264,9 +268,20 @@ class WorldParticipant(MissionTask):
     def _lose_agent(self, world: World, name: str, why: str) -> None:
         self._lose(world, name, why)
 
+    def _fail(self, world: World, name: str, why: str) -> None:
+        """A stuck UGV: lost like a tip-over (its agent withdraws, the others re-auction)."""
+        self._lose(world, name, why)
+
+    def _cbca_held(self, name: str) -> bool:
+        return self._cbca_hold.get(name, False)
+
     def _agent_step(self, world: World, name: str, pose: Any) -> None:
         st = self.agents[name]
         self._referee(world, name, pose)
+        if st.kind == "ugv":
+            self._check_stuck(world, name, pose)  # MissionTask's rule; a stuck UGV fails (_fail)
+            if st.failed:
+                return
         if name in self.policies and st.bundle and not st.safety:  # its onboard local planner
             self._policy_move(world, name, pose)
 
@@ -344,6 +359,8 @@ class WorldParticipant(MissionTask):
         if st.failed:
             return
         f = self.followers[name]
+        if isinstance(cmd, NextCellCommand):
+            self._cbca_hold[name] = cmd.hold
         if isinstance(cmd, RouteCommand):
             st.bundle = [b for b in cmd.tasks if b in self.tasks and b not in self.done_at]
             if st.bundle:
