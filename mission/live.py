@@ -10,6 +10,10 @@ imports mujoco, so every rule is testable on plain arrays.
   (:func:`active_subgraph`).
 - :func:`route_gap`: the live situation assessment of Fig. 3.19: ``(executed + remaining -
   estimate) / estimate``, metres, signed (positive: the route turned out longer than the bid).
+- :func:`deviation_gap`: a policy UGV's gap, its distance from its approximate path over its
+  estimate; :func:`assessment_fires`: the rule that re-opens the auction (gap past zeta and, for an
+  A* route, grown since the bid). ``mps run`` in process (sim.mission_reauction) and each agent of a
+  distributed run (sim.distributed.assessment) call these same functions.
 
 Routes from a UGV's current cell through its bundle are :meth:`mission.legs.LegPlanner.route`;
 polyline lengths :func:`mission.legs.polyline_m`.
@@ -78,6 +82,20 @@ def route_gap(executed_m: float, remaining_m: float, estimate_m: float) -> float
     if not estimate_m > 0 or not math.isfinite(estimate_m):
         return 0.0
     return (executed_m + remaining_m - estimate_m) / estimate_m
+
+
+def deviation_gap(deviation_m: float, estimate_m: float, cell_size: float, threshold: float) -> float:
+    """A policy UGV's gap: metres off its approximate path over its estimate (at least 2 cells / zeta)."""
+    return deviation_m / max(estimate_m, 2.0 * cell_size / threshold)
+
+
+def assessment_fires(gap: float, threshold: float, gap_at_bid: float | None = None) -> bool:
+    """Whether a gap re-opens the auction: past ``threshold`` (zeta) and above ``gap_at_bid``.
+
+    ``gap_at_bid`` is the gap the bid itself accepted (an A* route against its estimate, nothing
+    driven yet); None for a policy UGV's deviation gap, which has no such baseline.
+    """
+    return gap > threshold and (gap_at_bid is None or gap > gap_at_bid + 1e-9)
 
 
 def active_subgraph(graph: CommGraph, keep: Sequence[int]) -> tuple[CommGraph, bool]:

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 from mission.bids import BidTask
 from mission.grid import center_of
 from mission.legs import polyline_m
-from mission.live import LiveAgent, reauction, route_gap
+from mission.live import LiveAgent, assessment_fires, deviation_gap, reauction, route_gap
 from mission.plan import Plan
 from models.errors import PlanningError
 from sim.mission_state import MissionParts
@@ -56,14 +56,14 @@ class SituationAssessment(MissionParts):
             if n in self.policies:  # Fig. 3.19: its distance from the approximate path
                 x, y = (float(v) for v in world.pose(n).position[:2])
                 dev = min((math.hypot(px - x, py - y) for px, py in st.route_xy), default=0.0)
-                gap = dev / max(st.estimate_m, 2.0 * self.grid.cell_size / alloc.sa_threshold)
-                if gap > alloc.sa_threshold and gap > worst_gap:
+                gap = deviation_gap(dev, st.estimate_m, self.grid.cell_size, alloc.sa_threshold)
+                if assessment_fires(gap, alloc.sa_threshold) and gap > worst_gap:
                     worst, worst_gap = n, gap
                 continue
             f = self.followers[n]
             remaining = max(0.0, f.route.length_m - f.progress_m) if f.route is not None else 0.0
             gap = route_gap(st.executed_m, remaining, st.estimate_m)
-            if gap > alloc.sa_threshold and gap > st.gap_at_bid + 1e-9 and gap > worst_gap:
+            if assessment_fires(gap, alloc.sa_threshold, st.gap_at_bid) and gap > worst_gap:
                 worst, worst_gap = n, gap
         if worst is not None:
             self.sa_reruns += 1

@@ -334,6 +334,7 @@ class IacaAgent:
             if self.epochs and self.epochs[-1].get("agreed_s") is None:
                 self.epochs[-1]["agreed_s"] = now
                 self.epochs[-1]["bundle"] = list(self.bundle_names())
+                self.epochs[-1]["estimate_m"] = round(self.estimate_m(), 3)
         return changed
 
     def _report(self, now: float) -> tuple[str, IacaBids]:

@@ -50,16 +50,21 @@ def scenario_grid(scenario: Any) -> Any:
     return build_grid(scenario, terrain, r_grid)
 
 
-def plan_distance(scenario: Any, grid: Any) -> Any:
-    """The bid distance of mission.plan.plan_mission's first auction (same estimator, same seed)."""
+def plan_distance(scenario: Any, grid: Any, reauction: int = 0) -> Any:
+    """The bid distance of mission.plan.plan_mission's first auction (same estimator, same seed).
+
+    ``reauction`` k > 0: the distance of the k-th re-auction, as in process the estimator budget
+    ``estimator_budget_s * 2^k``, its seed drawn from (scenario seed, k).
+    """
     from mission.bids import euclidean
     from mission.plan import UgvEstimator
 
     alloc = scenario.allocation
-    r_est = np.random.default_rng(scenario.seed).spawn(5)[3]
-    ugv = UgvEstimator(
-        grid, alloc.ugv_estimator, budget_s=alloc.estimator_budget_s, seed=int(r_est.integers(2**31 - 2))
-    )
+    r_est = np.random.default_rng(scenario.seed).spawn(5)[3] if not reauction else None
+    if r_est is None:
+        r_est = np.random.default_rng([scenario.seed, reauction])
+    budget = alloc.estimator_budget_s * (2.0**reauction)
+    ugv = UgvEstimator(grid, alloc.ugv_estimator, budget_s=budget, seed=int(r_est.integers(2**31 - 2)))
 
     def distance(agent: Any, from_xy: tuple[float, float], task: Any) -> float:
         return euclidean(agent, from_xy, task) if agent.kind == "uav" else ugv(agent, from_xy, task)
@@ -91,7 +96,10 @@ class MissionBrain:
             plan_distance(sc, self.grid),
             discount=sc.allocation.discount,
             run=self.run,
+            reopen=self._reopen,
         )
+        self.scenario = sc
+        self.sa = _assessment(name, sc, self.legs) if self.kind == "ugv" else None
         self.period_s = self.iaca.period_s
         self._heartbeat_due = 0.0
         self.cbca: Any = None
@@ -137,7 +145,7 @@ class MissionBrain:
             self.state = msg
             if self.cbca is not None:
                 self.cbca.on_message(msg, now)
-            return self._execute(now)
+            return self._execute(now) + self._assess(now)
         if isinstance(msg, CbcaShare):
             return self.cbca.on_message(msg, now) if self.cbca is not None else []
         return self.iaca.on_message(msg, now) + self._execute(now)
@@ -177,7 +185,33 @@ class MissionBrain:
             "bundle": list(self.iaca.bundle_names()),
             "routes": self.routes,
             "cbca_holds": self.cbca.holds if self.cbca is not None else None,
+            "epochs": list(self.iaca.epochs),
+            "opened": list(self.sa.opened) if self.sa is not None else [],
         }
+
+    # -- situation assessment (sim.distributed.assessment) ----------------------------------------
+    def _assess(self, now: float) -> list:
+        """Its robot's gap (the in-process rule); when it fires, open a re-auction in IACA."""
+        st = self.state
+        if self.sa is None or st is None or st.braking:
+            return []
+        self.sa.observe(st)
+        if self.sa.check(self.iaca, st, now) is None:
+            return []
+        return self.iaca.reauction(now) + self._execute(now)
+
+    def _reopen(self, epoch: int) -> tuple[tuple[float, float], Any]:
+        """Its bid position in re-auction ``epoch`` (a UGV: its cell's centre) and that auction's distance."""
+        st = self.state
+        if st is None:
+            xy = self.iaca.me.position
+        elif self.kind == "ugv":
+            from mission.grid import center_of
+
+            xy = center_of(int(st.cell[0]), int(st.cell[1]), self.grid.cell_size)
+        else:
+            xy = (float(st.position[0]), float(st.position[1]))
+        return xy, plan_distance(self.scenario, self.grid, reauction=epoch)
 
     # -- execution ------------------------------------------------------------------------------------
     def _execute(self, now: float) -> list:
@@ -197,7 +231,10 @@ class MissionBrain:
             return out
         self.sent = todo
         self.routes += 1
-        return [*out, (keys.command(self.run, self.name), self._command(now, todo))]
+        cmd = self._command(now, todo)
+        if self.sa is not None:
+            self.sa.route_xy = [(float(x), float(y)) for x, y in cmd.waypoints]
+        return [*out, (keys.command(self.run, self.name), cmd)]
 
     def _command(self, now: float, todo: tuple[str, ...]) -> RouteCommand:
         assert self.state is not None
@@ -225,6 +262,21 @@ class MissionBrain:
 def _cell(rc: Any) -> tuple[int, int]:
     """A (row, col) cell as a tuple of two ints."""
     return int(rc[0]), int(rc[1])
+
+
+def _assessment(name: str, scenario: Any, legs: Any) -> Any:
+    """A UGV brain's sim.distributed.assessment.RouteAssessment (policy rule unless A*-driven)."""
+    from sim.distributed.assessment import RouteAssessment
+    from sim.mission_state import MissionConfig
+
+    agent = next(a for a in scenario.agents if a.name == name)
+    return RouteAssessment(
+        name,
+        scenario,
+        legs,
+        policy=agent.controller != "astar",
+        min_interval_s=MissionConfig().sa_min_interval_s,
+    )
 
 
 def make(name: str, setup: dict[str, Any]) -> MissionBrain:

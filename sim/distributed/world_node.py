@@ -340,6 +340,17 @@ class WorldParticipant(MissionTask):
         for agent in sorted(latest):
             self._apply(world, agent, latest[agent])
         self._handle_lost(world)
+        self._log_reauctions()
+
+    def _log_reauctions(self) -> None:
+        """The agents' re-auctions, as they report them, in summary.json's ``reauctions`` (and ``reruns``)."""
+        from sim.distributed.assessment import merge_reauctions
+
+        with self._cv:
+            reports = dict(self.consensus)
+        budget = self.scenario.allocation.estimator_budget_s
+        self.reauctions = merge_reauctions(reports, self.done_at, list(self.tasks), budget)
+        self.sa_reruns = len(self.reauctions)
 
     def _check_cells(self, world: World) -> None:
         """Record every sync point at which two UGVs stand in one grid cell (``same_cell``)."""
