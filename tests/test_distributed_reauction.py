@@ -60,3 +60,71 @@ def test_claims_of_an_older_epoch_are_ignored():
     assert not a0._agreed()
     fresh = decode(encode(a1.reauction(0.7)[0][1]))  # the message survives the wire, v2
     assert isinstance(fresh, IacaBids) and fresh.epoch == 1 and fresh.epoch_by == "a1"
+
+
+def _locked_pair():
+    """Two agents that agreed over a perfect loopback: both bundles locked."""
+    agents, tasks = _team(n_agents=2, n_tasks=4)
+    brains = [IacaAgent(a, agents, tasks, euclidean, discount=0.97, run="r") for a in agents]
+    team = LoopbackTeam(brains, NetworkSpec(), seed=0, run="r")
+    team.advance(1.0)
+    assert all(b.locked == len(b.bundle) > 0 for b in brains)
+    return team, brains
+
+
+def test_a_task_reached_as_the_agent_joins_a_reauction_is_reported_done_once():
+    team, (a0, a1) = _locked_pair()
+    mine = a1.route()[0]
+    team.nodes["a0"].send(a0.reauction(1.0))
+    team.advance(1.5)  # a1 joined: it dropped its locks, the task among them
+    assert a1.epoch == 1 and a1.index[mine.id] in a1.dropped
+    team.nodes["a1"].send(a1.complete_dropped(mine.id, 1.5))  # its robot was there as it joined
+    team.advance(3.0)
+    assert a1.epoch == 1 and all(b.locked == len(b.bundle) for b in (a0, a1))
+    held = [t.name for b in (a0, a1) for t in b.route()]
+    assert mine.name not in held  # nobody goes there again
+    assert sorted([*held, mine.name]) == sorted(t.name for t in a0.tasks)  # the rest all held, once
+
+
+def test_a_locked_task_someone_reported_done_leaves_the_route():
+    team, (a0, a1) = _locked_pair()
+    theirs = a1.route()[0]
+    a1.done.add(a1.index[theirs.id])  # as after complete_dropped by a1 for a task a0 had locked
+    team.nodes["a1"].send([a1._report(1.0)])
+    a0.bundle.append(a0.index[theirs.id])
+    a0.bids.append(0.0)
+    a0.locked = len(a0.bundle)
+    team.advance(1.2)
+    assert theirs.name not in [t.name for t in a0.route()]
+
+
+def test_the_assessment_rule_fires_past_zeta_and_only_when_grown_since_the_bid():
+    from mission.live import assessment_fires, deviation_gap
+
+    assert assessment_fires(0.3, 0.25) and not assessment_fires(0.2, 0.25)
+    assert not assessment_fires(0.4, 0.25, gap_at_bid=0.4)  # the bid accepted it
+    assert assessment_fires(0.5, 0.25, gap_at_bid=0.4)
+    assert deviation_gap(2.0, 40.0, 1.0, 0.25) == 2.0 / 40.0
+    assert deviation_gap(2.0, 1.0, 1.0, 0.25) == 2.0 / 8.0  # at least 2 cells / zeta
+
+
+def test_the_world_logs_one_record_per_reauction_from_the_agents_reports():
+    from sim.distributed.assessment import merge_reauctions
+
+    reports = {
+        "u1": {
+            "epochs": [
+                {"index": 1, "time_s": 4.0, "by": "u1", "agreed_s": 4.5, "bundle": ["a"], "estimate_m": 3.0}
+            ],
+            "opened": [{"index": 1, "time_s": 4.0, "reason": "assessment: u1 gap 0.90 > 0.25"}],
+        },
+        "u2": {"epochs": [{"index": 1, "time_s": 4.0, "by": "u1", "agreed_s": 4.7, "bundle": ["b"]}]},
+        "u3": {"epochs": [{"index": 1, "time_s": 4.0, "by": "u1", "agreed_s": None}]},
+    }
+    (rec,) = merge_reauctions(reports, {"c": 2.0, "d": 5.0}, ["a", "b", "c", "d", "e"], 0.01)
+    assert rec["index"] == 1 and rec["by"] == "u1" and rec["reason"].startswith("assessment: u1")
+    assert rec["bundles"] == {"u1": ["a"], "u2": ["b"]} and rec["budget_s"] == 0.02
+    assert rec["unassigned"] == ["d", "e"]  # c was done before it; d after, and nobody held it
+    assert rec["agreed_s"] is None  # u3 has not agreed yet
+    reports["u3"]["epochs"][0]["agreed_s"] = 4.6
+    assert merge_reauctions(reports, {}, ["a"], 0.01)[0]["agreed_s"] == 4.7

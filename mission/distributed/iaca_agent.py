@@ -40,7 +40,8 @@ on its own claims and publishes them, time-stamped and versioned, in an ``IacaBi
    room it has left (bundle limit minus tasks done). Messages of an older epoch are stale: their
    claims are ignored and they never count towards agreement (their ``done`` still counts). So a
    task locked in epoch k was agreed by every live agent in epoch k, each of which had dropped its
-   older locks first: no task is held by two locks of different epochs.
+   older locks first: no task is held by two locks of different epochs. A task its robot reached
+   just as it joined (its old route still held) is reported with :meth:`IacaAgent.complete_dropped`.
 
 Equal to the synchronous reference: with bids that never rise as a bundle grows (``Bidder`` keeps
 them diminishing), by induction on the greedy auction's picks, once its first ``k`` picks are
@@ -128,6 +129,7 @@ class IacaAgent:
         self.limit = self.room = me.bundle_limit  # the scenario's bundle limit; slots of this epoch
         self.epoch, self.epoch_t, self.epoch_by = 0, 0.0, ""
         self.epochs: list[dict] = []  # per re-auction this agent took part in: when, by whom, outcome
+        self.dropped: set[int] = set()  # locked, not done, when it joined a re-auction (complete_dropped)
 
     # -- Brain --------------------------------------------------------------------------------------
 
@@ -179,6 +181,7 @@ class IacaAgent:
 
     def _enter_epoch(self, epoch: int, opened_t: float, by: str, now: float) -> None:
         """Join re-auction ``epoch``: keep what was done, drop every claim, re-bid from the new position."""
+        self.dropped |= {j for j in self.bundle[: self.locked] if j not in self.done}
         self.epoch, self.epoch_t, self.epoch_by = int(epoch), float(opened_t), str(by)
         self.room = self.limit - len(self.done)
         self.epochs.append({"index": self.epoch, "time_s": opened_t, "by": by, "joined_s": now})
@@ -219,9 +222,34 @@ class IacaAgent:
         self.agreed_at = None
         return [self._report(now)]
 
+    def complete_dropped(self, task_id: int, now: float) -> Outbox:
+        """Report done a task it had locked before it joined the current re-auction (rule 7).
+
+        Its robot reached the task while its old route still held (the world applies the route
+        that drops it at the next sync point); the world counts it done by this robot, so the
+        auction must too. The task leaves the bundle (and what came after it), then a rebuild.
+        """
+        j = self.index[task_id]
+        if j in self.bundle[: self.locked]:
+            return self.complete(task_id, now)
+        if j not in self.dropped:
+            raise InputError(f"{self.name}: task id {task_id} was not locked before re-auction", field="task")
+        self.dropped.discard(j)
+        self.done.add(j)
+        self.room = self.limit - len(self.done)
+        if j in self.bundle:
+            p = self.bundle.index(j)
+            del self.bundle[p:], self.bids[p:], self._values[p + 1 :]
+        self.version += 1
+        self.last_change_t = now
+        self.agreed_at = None
+        self._update(now)
+        return [self._report(now)]
+
     def route(self) -> list[BidTask]:
-        """Locked tasks not yet done, in execution order: what the robot may go and do now."""
-        return [self.tasks[j] for j in self.bundle[: self.locked] if j not in self.done]
+        """Locked tasks nobody has done yet, in execution order: what the robot may go and do now."""
+        done = self._done_anywhere()
+        return [self.tasks[j] for j in self.bundle[: self.locked] if j not in done]
 
     def bundle_names(self) -> tuple[str, ...]:
         """Task names of the current bundle (locked and tentative), in order."""

@@ -145,7 +145,7 @@ class MissionBrain:
             self.state = msg
             if self.cbca is not None:
                 self.cbca.on_message(msg, now)
-            return self._execute(now) + self._assess(now)
+            return self._reached_dropped(now) + self._execute(now) + self._assess(now)
         if isinstance(msg, CbcaShare):
             return self.cbca.on_message(msg, now) if self.cbca is not None else []
         return self.iaca.on_message(msg, now) + self._execute(now)
@@ -198,7 +198,22 @@ class MissionBrain:
         self.sa.observe(st)
         if self.sa.check(self.iaca, st, now) is None:
             return []
-        return self.iaca.reauction(now) + self._execute(now)
+        out = self.iaca.reauction(now)
+        self.iaca.dropped.clear()  # this state's completions are done; its route drops them now
+        return out + self._execute(now)
+
+    def _reached_dropped(self, now: float) -> list:
+        """Tasks dropped on joining a re-auction that its robot reached meanwhile: done, as the world says."""
+        st, out = self.state, []
+        if st is not None and not st.braking:
+            for j in sorted(self.iaca.dropped):
+                task = self.iaca.tasks[j]
+                if math.hypot(task.position[0] - st.position[0], task.position[1] - st.position[1]) <= (
+                    self.tasks[task.name].radius
+                ):
+                    out += self.iaca.complete_dropped(task.id, now)
+        self.iaca.dropped.clear()  # the route without them is the world's from this sync point on
+        return out
 
     def _reopen(self, epoch: int) -> tuple[tuple[float, float], Any]:
         """Its bid position in re-auction ``epoch`` (a UGV: its cell's centre) and that auction's distance."""
