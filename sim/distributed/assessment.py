@@ -159,9 +159,9 @@ def merge_reauctions(
                 rec["bundles"][agent] = list(e["bundle"])
                 rec["estimates_m"][agent] = e.get("estimate_m")
         for o in rep.get("opened") or ():
-            rec = out.get(int(o["index"]))
-            if rec is not None and (rec["reason"] is None or rec["by"] == agent):
-                rec["reason"] = o["reason"]
+            opened = out.get(int(o["index"]))
+            if opened is not None and (opened["reason"] is None or opened["by"] == agent):
+                opened["reason"] = o["reason"]
     records = []
     for k in sorted(out):
         rec = out[k]
