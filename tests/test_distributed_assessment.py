@@ -35,8 +35,10 @@ def test_a_route_longer_than_its_bid_reauctions_and_every_task_is_done_once(tmp_
     first = sa[0]
     assert first["agreed_s"] is not None and first["agreed_s"] >= first["time_s"]
     assert set(first["bundles"]) == {"ugv1", "ugv2", "uav1"}  # every agent bid again
-    undone = {t for t, r in s["tasks"].items() if r["done_at_s"] > first["time_s"]}
-    assert undone and {t for b in first["bundles"].values() for t in b} == undone
+    undone = {t for t, r in s["tasks"].items() if r["done_at_s"] > first["agreed_s"]}
+    held = {t for b in first["bundles"].values() for t in b}
+    assert undone and held >= undone and first["unassigned"] == []  # every task left went to someone
+    assert all(s["tasks"][t]["done_at_s"] > first["time_s"] for t in held)  # and no task done before
     assert s["stop_reason"] == "completed"
     _each_task_once(s)
 

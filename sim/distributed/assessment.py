@@ -126,7 +126,8 @@ def merge_reauctions(
     ``bundles``, ``unassigned``, ``estimates_m``, ``budget_s`` = ``budget_s * 2^k``, and
     ``iterations``, ``messages``, ``relinked_comm``, ``wall_s``, which have no meaning without
     rounds: null, null, false, null) plus ``by`` (who opened it) and ``agreed_s`` (when the last
-    agent saw agreement in it; null while some have not).
+    agent saw agreement in it; null while some have not). ``unassigned``: tasks not done by then
+    (by ``time_s`` while not agreed) that no agent's bundle of that re-auction holds.
     """
     out: dict[int, dict] = {}
     for agent in sorted(reports):
@@ -166,7 +167,8 @@ def merge_reauctions(
     for k in sorted(out):
         rec = out[k]
         held = {t for b in rec["bundles"].values() for t in b}
-        open_then = [t for t in tasks if done_at.get(t, float("inf")) > rec["time_s"]]
+        settled = rec["agreed_s"] if rec["agreed_s"] is not None else rec["time_s"]
+        open_then = [t for t in tasks if done_at.get(t, float("inf")) > settled]
         rec["unassigned"] = [t for t in open_then if t not in held]
         if rec["reason"] is None:
             rec["reason"] = f"assessment: opened by {rec['by']}"
