@@ -119,3 +119,25 @@ def test_kill_one_child_reports_its_signal():
         assert not g.alive("c0") and g.alive("c1")
         assert g.exit_codes()["c0"] == -signal.SIGKILL
     assert all(c.proc.returncode is not None for c in g.children.values())
+
+
+def test_anonymous_logs_and_an_inherited_setup_leave_no_file(tmp_path, monkeypatch):
+    import tempfile
+
+    from sim.distributed.launcher import anonymous_file
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where an anonymous file would be named
+    setup = anonymous_file()
+    setup.write(b"x" * 200_000)  # larger than a pipe's buffer
+    setup.flush()
+    fd = setup.fileno()
+    reader = f"import os; from sim.distributed.agent_node import read_fd; print(len(read_fd({fd})), 'bytes')"
+    with ProcessGroup(grace_s=0.5, capture=True) as g:
+        for k in range(2):
+            g.start(f"c{k}", ["-c", reader], pass_fds=[fd])
+        for c in g.children.values():
+            c.proc.wait(timeout=30)
+        assert [g.log_tail(n) for n in ("c0", "c1")] == [["200000 bytes"]] * 2  # each read it all
+        assert os.pread(fd, 3, 0) == b"xxx"  # still whole for the parent
+    setup.close()
+    assert list(tmp_path.iterdir()) == []  # nothing of either ever had a name there
