@@ -19,12 +19,16 @@ from tests.test_distributed_run import OPTS, TEAM, _each_task_once, _scenario
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="POSIX signals, /proc")
 
 
-def test_a_route_longer_than_its_bid_reauctions_and_every_task_is_done_once(tmp_path, monkeypatch):
+LOSSY = "loss = 0.3\nlatency_ms = 50.0\njitter_ms = 20.0"
+
+
+@pytest.mark.parametrize("comm", ["", LOSSY], ids=["ideal", "lossy"])
+def test_a_route_longer_than_its_bid_reauctions_and_every_task_is_done_once(tmp_path, monkeypatch, comm):
     from sim.distributed import session
     from sim.episode import run_mission
 
     monkeypatch.setattr(session, "DEFAULT_BRAIN", "tests.distributed_stubs:make_long_routes")
-    s = run_mission(_scenario(), tmp_path / "sa", OPTS)
+    s = run_mission(_scenario(comm), tmp_path / "sa", OPTS)
     sa = s["reauctions"]
     assert 1 <= len(sa) <= 3  # max_reruns 3
     assert [r["index"] for r in sa] == list(range(1, len(sa) + 1))

@@ -62,23 +62,24 @@ def test_claims_of_an_older_epoch_are_ignored():
     assert isinstance(fresh, IacaBids) and fresh.epoch == 1 and fresh.epoch_by == "a1"
 
 
-def _locked_pair():
-    """Two agents that agreed over a perfect loopback: both bundles locked."""
+def _locked_pair(spec=None):
+    """Two agents that agreed over a loopback (default perfect): both bundles locked."""
     agents, tasks = _team(n_agents=2, n_tasks=4)
     brains = [IacaAgent(a, agents, tasks, euclidean, discount=0.97, run="r") for a in agents]
-    team = LoopbackTeam(brains, NetworkSpec(), seed=0, run="r")
+    team = LoopbackTeam(brains, spec or NetworkSpec(), seed=0, run="r")
     team.advance(1.0)
     assert all(b.locked == len(b.bundle) > 0 for b in brains)
     return team, brains
 
 
-def test_a_task_reached_as_the_agent_joins_a_reauction_is_reported_done_once():
-    team, (a0, a1) = _locked_pair()
+def test_a_task_credited_after_the_agent_joined_a_reauction_is_done_once():
+    team, (a0, a1) = _locked_pair(NetworkSpec(latency_ms=50.0))
     mine = a1.route()[0]
     team.nodes["a0"].send(a0.reauction(1.0))
-    team.advance(1.5)  # a1 joined: it dropped its locks, the task among them
-    assert a1.epoch == 1 and a1.index[mine.id] in a1.dropped
-    team.nodes["a1"].send(a1.complete_dropped(mine.id, 1.5))  # its robot was there as it joined
+    team.advance(1.06)  # a1 joined (one delay), not agreed yet (another two): it dropped its locks
+    assert a1.epoch == 1 and a1.route() == [] and a0.route() == []
+    team.nodes["a1"].send(a1.credit(mine.id, 1.5))  # its robot was there as it joined (the world says)
+    assert a1.credit(mine.id, 1.5) == []  # once
     team.advance(3.0)
     assert a1.epoch == 1 and all(b.locked == len(b.bundle) for b in (a0, a1))
     held = [t.name for b in (a0, a1) for t in b.route()]
@@ -89,7 +90,7 @@ def test_a_task_reached_as_the_agent_joins_a_reauction_is_reported_done_once():
 def test_a_locked_task_someone_reported_done_leaves_the_route():
     team, (a0, a1) = _locked_pair()
     theirs = a1.route()[0]
-    a1.done.add(a1.index[theirs.id])  # as after complete_dropped by a1 for a task a0 had locked
+    a1.done.add(a1.index[theirs.id])  # as after a credit to a1 for a task a0 had locked
     team.nodes["a1"].send([a1._report(1.0)])
     a0.bundle.append(a0.index[theirs.id])
     a0.bids.append(0.0)

@@ -65,8 +65,8 @@ def test_decode_refuses_unknown_schema_version_and_fields():
     good = msgpack.unpackb(encode(SAMPLES[0]))
     with pytest.raises(MessageError, match="unknown schema 'nope'"):
         decode(msgpack.packb({**good, "schema": "nope"}))
-    with pytest.raises(MessageError, match="version 2, this build reads version 1"):
-        decode(msgpack.packb({**good, "v": 2}))
+    with pytest.raises(MessageError, match="version 1, this build reads version 2"):
+        decode(msgpack.packb({**good, "v": 1}))  # robot_state v2 added `done`
     with pytest.raises(MessageError, match=r"missing fields \['braking'\]"):
         decode(msgpack.packb({k: v for k, v in good.items() if k != "braking"}))
     with pytest.raises(MessageError, match="not msgpack"):

@@ -41,7 +41,7 @@ on its own claims and publishes them, time-stamped and versioned, in an ``IacaBi
    claims are ignored and they never count towards agreement (their ``done`` still counts). So a
    task locked in epoch k was agreed by every live agent in epoch k, each of which had dropped its
    older locks first: no task is held by two locks of different epochs. A task its robot reached
-   just as it joined (its old route still held) is reported with :meth:`IacaAgent.complete_dropped`.
+   just as it joined (its old route still held) is reported with :meth:`IacaAgent.credit`.
 
 Equal to the synchronous reference: with bids that never rise as a bundle grows (``Bidder`` keeps
 them diminishing), by induction on the greedy auction's picks, once its first ``k`` picks are
@@ -129,7 +129,6 @@ class IacaAgent:
         self.limit = self.room = me.bundle_limit  # the scenario's bundle limit; slots of this epoch
         self.epoch, self.epoch_t, self.epoch_by = 0, 0.0, ""
         self.epochs: list[dict] = []  # per re-auction this agent took part in: when, by whom, outcome
-        self.dropped: set[int] = set()  # locked, not done, when it joined a re-auction (complete_dropped)
 
     # -- Brain --------------------------------------------------------------------------------------
 
@@ -181,7 +180,6 @@ class IacaAgent:
 
     def _enter_epoch(self, epoch: int, opened_t: float, by: str, now: float) -> None:
         """Join re-auction ``epoch``: keep what was done, drop every claim, re-bid from the new position."""
-        self.dropped |= {j for j in self.bundle[: self.locked] if j not in self.done}
         self.epoch, self.epoch_t, self.epoch_by = int(epoch), float(opened_t), str(by)
         self.room = self.limit - len(self.done)
         self.epochs.append({"index": self.epoch, "time_s": opened_t, "by": by, "joined_s": now})
@@ -222,19 +220,18 @@ class IacaAgent:
         self.agreed_at = None
         return [self._report(now)]
 
-    def complete_dropped(self, task_id: int, now: float) -> Outbox:
-        """Report done a task it had locked before it joined the current re-auction (rule 7).
+    def credit(self, task_id: int, now: float) -> Outbox:
+        """Its robot did task ``task_id`` (the world says so): report it done, locked or not.
 
-        Its robot reached the task while its old route still held (the world applies the route
-        that drops it at the next sync point); the world counts it done by this robot, so the
-        auction must too. The task leaves the bundle (and what came after it), then a rebuild.
+        A locked task is :meth:`complete`. A task it no longer holds was reached in the last sync
+        interval before the route that dropped it (on joining a re-auction, rule 7) reached the
+        robot: it leaves the bundle (with what came after it) and the bundle is rebuilt.
         """
         j = self.index[task_id]
+        if j in self.done:
+            return []
         if j in self.bundle[: self.locked]:
             return self.complete(task_id, now)
-        if j not in self.dropped:
-            raise InputError(f"{self.name}: task id {task_id} was not locked before re-auction", field="task")
-        self.dropped.discard(j)
         self.done.add(j)
         self.room = self.limit - len(self.done)
         if j in self.bundle:

@@ -40,10 +40,14 @@ class RobotState(Message):
 
     ``position`` (x, y, z) m, ``quaternion`` (w, x, y, z), ``velocity`` (vx, vy, vz) m/s in the
     world frame, ``angular_velocity`` (wx, wy, wz) rad/s, ``cell`` the grid cell (row, col) under
-    it, ``braking`` True once the world brakes it (its agent failed or the run ends).
+    it, ``braking`` True once the world brakes it (its agent failed or the run ends). Version 2
+    adds ``done``: the names of the tasks the world has credited to this robot so far, in order (it
+    came within a task's radius while its agent's route visited it): the robot's own knowledge of
+    what it finished.
     """
 
     SCHEMA: ClassVar[str] = "robot_state"
+    VERSION: ClassVar[int] = 2
     robot: str = ""
     position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     quaternion: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
@@ -51,6 +55,7 @@ class RobotState(Message):
     angular_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
     cell: tuple[int, int] = (0, 0)
     braking: bool = False
+    done: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,9 @@ A mission.distributed.node.Brain (what sim.distributed.agent_node runs in each a
   tasks with the bids of mission.plan.plan_mission (UAV: straight-line metres; UGV: the
   scenario's ``allocation.ugv_estimator`` on the grid, seeded as the plan seeds it), so with a
   perfect network the agents agree on the in-process allocation.
-- **Execution**: on each RobotState of its robot, a locked task within the task's radius (2-D
-  metres) is reported done (``IacaAgent.complete``); whenever the locked, not-done tasks change
+- **Execution**: on each RobotState of its robot, the tasks the world credited its robot with
+  (``RobotState.done``: it came within the task's radius while its route visited it) are reported
+  done (``IacaAgent.credit``); whenever the locked, not-done tasks change
   the brain sends its robot a RouteCommand: a UAV flies straight to them, a UGV drives the A*
   cells of mission.legs.LegPlanner.route from its cell (tasks A* cannot reach are dropped from the route).
 - **Collision avoidance** (two or more A*-driven UGVs; ``setup["cbca"] = False`` turns it off,
@@ -28,7 +29,6 @@ A mission.distributed.node.Brain (what sim.distributed.agent_node runs in each a
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -145,7 +145,7 @@ class MissionBrain:
             self.state = msg
             if self.cbca is not None:
                 self.cbca.on_message(msg, now)
-            return self._reached_dropped(now) + self._execute(now) + self._assess(now)
+            return self._execute(now) + self._assess(now)
         if isinstance(msg, CbcaShare):
             return self.cbca.on_message(msg, now) if self.cbca is not None else []
         return self.iaca.on_message(msg, now) + self._execute(now)
@@ -198,22 +198,7 @@ class MissionBrain:
         self.sa.observe(st)
         if self.sa.check(self.iaca, st, now) is None:
             return []
-        out = self.iaca.reauction(now)
-        self.iaca.dropped.clear()  # this state's completions are done; its route drops them now
-        return out + self._execute(now)
-
-    def _reached_dropped(self, now: float) -> list:
-        """Tasks dropped on joining a re-auction that its robot reached meanwhile: done, as the world says."""
-        st, out = self.state, []
-        if st is not None and not st.braking:
-            for j in sorted(self.iaca.dropped):
-                task = self.iaca.tasks[j]
-                if math.hypot(task.position[0] - st.position[0], task.position[1] - st.position[1]) <= (
-                    self.tasks[task.name].radius
-                ):
-                    out += self.iaca.complete_dropped(task.id, now)
-        self.iaca.dropped.clear()  # the route without them is the world's from this sync point on
-        return out
+        return self.iaca.reauction(now) + self._execute(now)
 
     def _reopen(self, epoch: int) -> tuple[tuple[float, float], Any]:
         """Its bid position in re-auction ``epoch`` (a UGV: its cell's centre) and that auction's distance."""
@@ -237,10 +222,8 @@ class MissionBrain:
         if st is None or st.braking:
             return []
         out: list = []
-        x, y = st.position[0], st.position[1]
-        for task in self.iaca.route():
-            if math.hypot(task.position[0] - x, task.position[1] - y) <= self.tasks[task.name].radius:
-                out += self.iaca.complete(task.id, now)
+        for name in st.done:  # what the world credited its robot with: done, whatever it holds now
+            out += self.iaca.credit(self.tasks[name].id, now)
         todo = tuple(t.name for t in self.iaca.route())
         if todo == self.sent:
             return out

@@ -306,6 +306,7 @@ class WorldParticipant(MissionTask):
             angular_velocity=_vec3(tw.angular),
             cell=(int(cell[0]), int(cell[1])),
             braking=st.failed,
+            done=tuple(st.completed),
         )
 
     def _sync(self, world: World, *, first: bool = False) -> None:
