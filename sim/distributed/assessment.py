@@ -17,8 +17,9 @@ The rule, per RobotState (docs/distributed.md "Situation assessment"):
   position (IacaAgent.estimate_m). The gap at the moment its locked bundle last changed is the
   one its bid accepted (``gap_at_bid``); the rule fires when the gap exceeds
   ``allocation.sa_threshold`` and has grown past that.
-- **Policy or GA UGV**: its distance from the approximate path it sent, over its estimate (at least
-  2 cells / zeta), past the threshold.
+- **Policy or GA UGV**: its distance from its approximate path (the A* route from its cell through
+  its locked tasks when they last changed), over its estimate (at least 2 cells / zeta), past the
+  threshold.
 - As in process, at most ``allocation.max_reruns`` assessment re-auctions in the run (the epoch
   counts them: every agent knows it) and at least ``min_interval_s`` of sim time after the latest
   one was opened. UAVs are not assessed.
@@ -57,12 +58,13 @@ class RouteAssessment:
         self.min_interval_s = float(min_interval_s)
         self.executed_m = 0.0
         self.gap_at_bid = 0.0
-        self.route_xy: list[tuple[float, float]] = []  # the last route it sent (its approximate path)
+        self.route_xy: list[tuple[float, float]] = []  # a policy UGV's approximate path, cell centres
+        self._route_for: tuple[str, ...] | None = None  # the tasks route_xy goes through
         self.opened: list[dict] = []  # the re-auctions this agent opened
         self._xy: tuple[float, float] | None = None
         self._epoch = 0
         self._locked: tuple[int, ...] | None = None
-        self._remaining: tuple[Any, float] | None = None  # ((cell, tasks), metres)
+        self._remaining: tuple[Any, list] | None = None  # ((cell, tasks), route cell centres m)
 
     def observe(self, state: Any) -> None:
         """Add the 2-D metres its robot drove since the previous state."""
@@ -78,6 +80,9 @@ class RouteAssessment:
             return 0.0
         estimate = iaca.estimate_m()
         if self.policy:
+            names = tuple(t.name for t in todo)
+            if names != self._route_for:  # its tasks changed: a new approximate path from here
+                self._route_for, self.route_xy = names, self._cells_m(state, todo)[1]
             x, y = float(state.position[0]), float(state.position[1])
             dev = min((math.hypot(px - x, py - y) for px, py in self.route_xy), default=0.0)
             return deviation_gap(dev, estimate, self.legs.grid.cell_size, self.threshold)
@@ -102,17 +107,24 @@ class RouteAssessment:
         self.opened.append({"index": iaca.epoch + 1, "time_s": round(now, 3), "reason": reason})
         return reason
 
-    def _remaining_m(self, state: Any, todo: list) -> float:
-        """Metres of the A* route from the robot's cell through ``todo`` (cached per cell and tasks)."""
+    def _cells_m(self, state: Any, todo: list) -> tuple[Any, list[tuple[float, float]]]:
+        """The A* route from the robot's cell through ``todo``: (its key, its cell centres in metres).
+
+        The route mission.legs.LegPlanner.route gives (what the brain commands, and in process
+        MissionTask's approximate path), cached per cell and tasks.
+        """
         cell = (int(state.cell[0]), int(state.cell[1]))
         key = (cell, tuple(t.name for t in todo))
         if self._remaining is None or self._remaining[0] != key:
             grid = self.legs.grid
             goals = [(t.name, grid.cell_of(*t.position)) for t in todo]
             cells, *_ = self.legs.route(cell, goals)
-            pts = [center_of(r, c, grid.cell_size) for r, c in cells]
-            self._remaining = (key, polyline_m(pts))
-        return self._remaining[1]
+            self._remaining = (key, [center_of(r, c, grid.cell_size) for r, c in cells])
+        return self._remaining
+
+    def _remaining_m(self, state: Any, todo: list) -> float:
+        """Metres of the A* route from the robot's cell through ``todo``."""
+        return polyline_m(self._cells_m(state, todo)[1])
 
 
 def merge_reauctions(

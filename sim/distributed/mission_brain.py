@@ -182,11 +182,11 @@ class MissionBrain:
             "agreements_s": list(self.agreements),
             "version": self.iaca.version,
             "locked": self.iaca.locked,
+            "epochs": list(self.iaca.epochs),  # the re-auctions it joined (sim.distributed.assessment)
+            "opened": list(self.sa.opened) if self.sa is not None else [],
             "bundle": list(self.iaca.bundle_names()),
             "routes": self.routes,
             "cbca_holds": self.cbca.holds if self.cbca is not None else None,
-            "epochs": list(self.iaca.epochs),
-            "opened": list(self.sa.opened) if self.sa is not None else [],
         }
 
     # -- situation assessment (sim.distributed.assessment) ----------------------------------------
@@ -229,10 +229,7 @@ class MissionBrain:
             return out
         self.sent = todo
         self.routes += 1
-        cmd = self._command(now, todo)
-        if self.sa is not None:
-            self.sa.route_xy = [(float(x), float(y)) for x, y in cmd.waypoints]
-        return [*out, (keys.command(self.run, self.name), cmd)]
+        return [*out, (keys.command(self.run, self.name), self._command(now, todo))]
 
     def _command(self, now: float, todo: tuple[str, ...]) -> RouteCommand:
         assert self.state is not None

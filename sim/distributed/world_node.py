@@ -268,20 +268,9 @@ class WorldParticipant(MissionTask):
     def _lose_agent(self, world: World, name: str, why: str) -> None:
         self._lose(world, name, why)
 
-    def _fail(self, world: World, name: str, why: str) -> None:
-        """A stuck UGV: lost like a tip-over (its agent withdraws, the others re-auction)."""
-        self._lose(world, name, why)
-
-    def _cbca_held(self, name: str) -> bool:
-        return self._cbca_hold.get(name, False)
-
     def _agent_step(self, world: World, name: str, pose: Any) -> None:
         st = self.agents[name]
         self._referee(world, name, pose)
-        if st.kind == "ugv":
-            self._check_stuck(world, name, pose)  # MissionTask's rule; a stuck UGV fails (_fail)
-            if st.failed:
-                return
         if name in self.policies and st.bundle and not st.safety:  # its onboard local planner
             self._policy_move(world, name, pose)
 
@@ -477,6 +466,22 @@ class WorldParticipant(MissionTask):
     def _lose(self, world: World, name: str, why: str) -> None:
         """A physics failure: the robot brakes; its agent learns it in its next state and withdraws."""
         self._fail_robot(world, name, why)
+
+    # -- the stuck rule (MissionTask's): a UGV without progress fails like a tip-over -----------------
+    def _failed_now(self, world: World, name: str, pose: Any, t: float) -> bool:
+        """MissionTask's failures (injected, tip-over), then its stuck rule for a UGV."""
+        if super()._failed_now(world, name, pose, t):
+            return True
+        if self.agents[name].kind == "ugv":
+            self._check_stuck(world, name, pose)  # a stuck UGV fails through _fail
+        return self.agents[name].failed
+
+    def _fail(self, world: World, name: str, why: str) -> None:
+        """A stuck UGV: lost like a tip-over (its agent withdraws, the others re-auction)."""
+        self._lose(world, name, why)
+
+    def _cbca_held(self, name: str) -> bool:
+        return self._cbca_hold.get(name, False)
 
     def _fail_robot(self, world: World, name: str, why: str) -> None:
         st, t = self.agents[name], world.time_s
