@@ -323,12 +323,13 @@ class WorldParticipant(MissionTask):
             if self._acks.get(n, -1.0) >= t_now:
                 self._last_ack_t[n] = world.time_s
         self.sync_points += 1
-        # each agent's latest command, applied in the order of the agents' names
-        latest: dict[str, Any] = {}
+        # each agent's latest command of each kind (its route, then its next cell), in the order of
+        # the agents' names
+        latest: dict[tuple[str, bool], Any] = {}
         for _kind, agent, msg in inbox:
-            latest[agent] = msg
-        for agent in sorted(latest):
-            self._apply(world, agent, latest[agent])
+            latest[agent, isinstance(msg, NextCellCommand)] = msg
+        for key in sorted(latest):
+            self._apply(world, key[0], latest[key])
         self._handle_lost(world)
         self._log_reauctions()
 
