@@ -111,10 +111,10 @@ def run_once(text: str, out: Path) -> dict:
     res["same_cell"] = len(s.get("distributed", {}).get("same_cell", []))
     res["cell_driven"] = len(s.get("distributed", {}).get("cell_driven", []))
     res["late_acks"] = s.get("distributed", {}).get("sync", {}).get("late_acks")
-    res["allocation"] = s.get("allocation")
-    res["min_ugv_separation_m"] = s.get("min_ugv_separation_m")
     res["failures"] = [f"{f['agent']}: {f['reason']} at {f['time_s']} s" for f in s.get("failures", [])]
     res["reauctions"] = len(s.get("reauctions", []))
+    res["allocation"] = s.get("allocation")
+    res["min_ugv_separation_m"] = s.get("min_ugv_separation_m")
     return res
 
 
