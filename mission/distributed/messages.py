@@ -40,10 +40,14 @@ class RobotState(Message):
 
     ``position`` (x, y, z) m, ``quaternion`` (w, x, y, z), ``velocity`` (vx, vy, vz) m/s in the
     world frame, ``angular_velocity`` (wx, wy, wz) rad/s, ``cell`` the grid cell (row, col) under
-    it, ``braking`` True once the world brakes it (its agent failed or the run ends).
+    it, ``braking`` True once the world brakes it (its agent failed or the run ends). Version 2
+    adds ``done``: the names of the tasks the world has credited to this robot so far, in order (it
+    came within a task's radius while its agent's route visited it): the robot's own knowledge of
+    what it finished.
     """
 
     SCHEMA: ClassVar[str] = "robot_state"
+    VERSION: ClassVar[int] = 2
     robot: str = ""
     position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     quaternion: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
@@ -51,6 +55,7 @@ class RobotState(Message):
     angular_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
     cell: tuple[int, int] = (0, 0)
     braking: bool = False
+    done: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -110,9 +115,13 @@ class IacaBids(Message):
     ids the sender completed. ``heard``: agent name -> the latest ``version`` of that agent the
     sender had processed when it made this message (its own included). ``winners``/``winning_bids``:
     the sender's view of the winner of every task id in ascending order ("" and -inf: none).
+    Version 2 adds the re-auction the claims belong to: ``epoch`` (0: the first auction; k: the
+    k-th re-auction), ``epoch_t`` (sim s it was opened) and ``epoch_by`` (the agent that opened
+    it; "" for epoch 0). Claims of an older epoch are stale: receivers ignore them.
     """
 
     SCHEMA: ClassVar[str] = "iaca_bids"
+    VERSION: ClassVar[int] = 2
     version: int = 0
     seq: int = 0
     bundle: tuple[int, ...] = ()
@@ -122,6 +131,9 @@ class IacaBids(Message):
     heard: dict[str, int] = field(default_factory=dict)
     winners: tuple[str, ...] = ()
     winning_bids: tuple[float, ...] = ()
+    epoch: int = 0
+    epoch_t: float = 0.0
+    epoch_by: str = ""
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,9 @@ A mission.distributed.node.Brain (what sim.distributed.agent_node runs in each a
   tasks with the bids of mission.plan.plan_mission (UAV: straight-line metres; UGV: the
   scenario's ``allocation.ugv_estimator`` on the grid, seeded as the plan seeds it), so with a
   perfect network the agents agree on the in-process allocation.
-- **Execution**: on each RobotState of its robot, a locked task within the task's radius (2-D
-  metres) is reported done (``IacaAgent.complete``); whenever the locked, not-done tasks change
+- **Execution**: on each RobotState of its robot, the tasks the world credited its robot with
+  (``RobotState.done``: it came within the task's radius while its route visited it) are reported
+  done (``IacaAgent.credit``); whenever the locked, not-done tasks change
   the brain sends its robot a RouteCommand: a UAV flies straight to them, a UGV drives the A*
   cells of mission.legs.LegPlanner.route from its cell (tasks A* cannot reach are dropped from the route).
 - **Collision avoidance** (two or more A*-driven UGVs; ``setup["cbca"] = False`` turns it off,
@@ -36,7 +37,6 @@ A mission.distributed.node.Brain (what sim.distributed.agent_node runs in each a
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -70,16 +70,21 @@ def scenario_terrain_grid(scenario: Any) -> tuple[Any, Any]:
     return terrain, build_grid(scenario, terrain, r_grid)
 
 
-def plan_distance(scenario: Any, grid: Any) -> Any:
-    """The bid distance of mission.plan.plan_mission's first auction (same estimator, same seed)."""
+def plan_distance(scenario: Any, grid: Any, reauction: int = 0) -> Any:
+    """The bid distance of mission.plan.plan_mission's first auction (same estimator, same seed).
+
+    ``reauction`` k > 0: the distance of the k-th re-auction, as in process the estimator budget
+    ``estimator_budget_s * 2^k``, its seed drawn from (scenario seed, k).
+    """
     from mission.bids import euclidean
     from mission.plan import UgvEstimator
 
     alloc = scenario.allocation
-    r_est = np.random.default_rng(scenario.seed).spawn(5)[3]
-    ugv = UgvEstimator(
-        grid, alloc.ugv_estimator, budget_s=alloc.estimator_budget_s, seed=int(r_est.integers(2**31 - 2))
-    )
+    r_est = np.random.default_rng(scenario.seed).spawn(5)[3] if not reauction else None
+    if r_est is None:
+        r_est = np.random.default_rng([scenario.seed, reauction])
+    budget = alloc.estimator_budget_s * (2.0**reauction)
+    ugv = UgvEstimator(grid, alloc.ugv_estimator, budget_s=budget, seed=int(r_est.integers(2**31 - 2)))
 
     def distance(agent: Any, from_xy: tuple[float, float], task: Any) -> float:
         return euclidean(agent, from_xy, task) if agent.kind == "uav" else ugv(agent, from_xy, task)
@@ -111,7 +116,10 @@ class MissionBrain:
             plan_distance(sc, self.grid),
             discount=sc.allocation.discount,
             run=self.run,
+            reopen=self._reopen,
         )
+        self.scenario = sc
+        self.sa = _assessment(name, sc, self.legs) if self.kind == "ugv" else None
         self.period_s = self.iaca.period_s
         self._heartbeat_due = 0.0
         self.cbca: Any = None
@@ -172,7 +180,7 @@ class MissionBrain:
             self.state = msg
             if self.cbca is not None:
                 self.cbca.on_message(msg, now)
-            return self._execute(now)
+            return self._execute(now) + self._assess(now)
         if isinstance(msg, CbcaShare):
             return self.cbca.on_message(msg, now) if self.cbca is not None else []
         if isinstance(msg, LidarScan):
@@ -215,11 +223,37 @@ class MissionBrain:
             "agreements_s": list(self.agreements),
             "version": self.iaca.version,
             "locked": self.iaca.locked,
+            "epochs": list(self.iaca.epochs),  # the re-auctions it joined (sim.distributed.assessment)
+            "opened": list(self.sa.opened) if self.sa is not None else [],
             "bundle": list(self.iaca.bundle_names()),
             "routes": self.routes,
             "cbca_holds": self.cbca.holds if self.cbca is not None else None,
             **({"policy": self.onboard.report()} if self.onboard is not None else {}),
         }
+
+    # -- situation assessment (sim.distributed.assessment) ----------------------------------------
+    def _assess(self, now: float) -> list:
+        """Its robot's gap (the in-process rule); when it fires, open a re-auction in IACA."""
+        st = self.state
+        if self.sa is None or st is None or st.braking:
+            return []
+        self.sa.observe(st)
+        if self.sa.check(self.iaca, st, now) is None:
+            return []
+        return self.iaca.reauction(now) + self._execute(now)
+
+    def _reopen(self, epoch: int) -> tuple[tuple[float, float], Any]:
+        """Its bid position in re-auction ``epoch`` (a UGV: its cell's centre) and that auction's distance."""
+        st = self.state
+        if st is None:
+            xy = self.iaca.me.position
+        elif self.kind == "ugv":
+            from mission.grid import center_of
+
+            xy = center_of(int(st.cell[0]), int(st.cell[1]), self.grid.cell_size)
+        else:
+            xy = (float(st.position[0]), float(st.position[1]))
+        return xy, plan_distance(self.scenario, self.grid, reauction=epoch)
 
     # -- execution ------------------------------------------------------------------------------------
     def _execute(self, now: float) -> list:
@@ -230,10 +264,8 @@ class MissionBrain:
         if st is None or st.braking:
             return []
         out: list = []
-        x, y = st.position[0], st.position[1]
-        for task in self.iaca.route():
-            if math.hypot(task.position[0] - x, task.position[1] - y) <= self.tasks[task.name].radius:
-                out += self.iaca.complete(task.id, now)
+        for name in st.done:  # what the world credited its robot with: done, whatever it holds now
+            out += self.iaca.credit(self.tasks[name].id, now)
         todo = tuple(t.name for t in self.iaca.route())
         if todo != self.sent:
             self.sent = todo
@@ -334,6 +366,21 @@ class MissionBrain:
 def _cell(rc: Any) -> tuple[int, int]:
     """A (row, col) cell as a tuple of two ints."""
     return int(rc[0]), int(rc[1])
+
+
+def _assessment(name: str, scenario: Any, legs: Any) -> Any:
+    """A UGV brain's sim.distributed.assessment.RouteAssessment (policy rule unless A*-driven)."""
+    from sim.distributed.assessment import RouteAssessment
+    from sim.mission_state import MissionConfig
+
+    agent = next(a for a in scenario.agents if a.name == name)
+    return RouteAssessment(
+        name,
+        scenario,
+        legs,
+        policy=agent.controller != "astar",
+        min_interval_s=MissionConfig().sa_min_interval_s,
+    )
 
 
 def make(name: str, setup: dict[str, Any]) -> MissionBrain:

@@ -46,7 +46,10 @@ What the world does (docs/distributed.md "World participant"):
   still on its route, counts in ``done_twice``. A tip-over is a physics fact: the world brakes
   the robot and its state says ``braking``, upon which the agent withdraws. ``agents.fail_at_s``
   kills the agent's *process* (SIGKILL, through ``kill``) at that sim time: the failure the
-  others must detect by liveliness (without ``kill``: treated like a tip-over). Every sync point at
+  others must detect by liveliness (without ``kill``: treated like a tip-over). A UGV that makes no
+  progress for ``run.stuck_timeout_s`` while it has tasks is stuck (MissionTask's rule; time its
+  CBCA brain holds it, the latest NextCellCommand a hold, does not count): it fails like a
+  tip-over, its agent withdraws and the others re-auction its tasks. Every sync point at
   which two UGVs stand in one grid cell is recorded (``same_cell``). The end: ``completed``
   when every task is done; ``unassignable`` when tasks not done have had no live holder for
   ``orphan_grace_s`` of sim time.
@@ -142,6 +145,7 @@ class WorldParticipant(MissionTask):
         self.killed: dict[str, float] = {}
         self._kill_wall: dict[str, float] = {}
         self._cell_driven: set[str] = set()  # robots whose agent sends NextCellCommand (CBCA)
+        self._cbca_hold: dict[str, bool] = {}  # robot -> its latest NextCellCommand was a hold
         self._cell_target: dict[str, tuple[float, float]] = {}
         self._cell_from: dict[str, tuple[int, int]] = {}  # the cell a cell-driven UGV is leaving
         self._reported: dict[str, tuple[int, int]] = {}  # the cell in its last RobotState
@@ -320,6 +324,7 @@ class WorldParticipant(MissionTask):
             angular_velocity=_vec3(tw.angular),
             cell=(int(cell[0]), int(cell[1])),
             braking=st.failed,
+            done=tuple(st.completed),
         )
 
     def _sync(self, world: World, *, first: bool = False) -> None:
@@ -355,6 +360,17 @@ class WorldParticipant(MissionTask):
         for key in sorted(latest):
             self._apply(world, key[0], latest[key])
         self._handle_lost(world)
+        self._log_reauctions()
+
+    def _log_reauctions(self) -> None:
+        """The agents' re-auctions, as they report them, in summary.json's ``reauctions`` (and ``reruns``)."""
+        from sim.distributed.assessment import merge_reauctions
+
+        with self._cv:
+            reports = dict(self.consensus)
+        budget = self.scenario.allocation.estimator_budget_s
+        self.reauctions = merge_reauctions(reports, self.done_at, list(self.tasks), budget)
+        self.sa_reruns = len(self.reauctions)
 
     def _check_cells(self, world: World) -> None:
         """Record every sync point at which two UGVs stand in one grid cell (``same_cell``)."""
@@ -374,6 +390,8 @@ class WorldParticipant(MissionTask):
         if st.failed:
             return
         f = self.followers[name]
+        if isinstance(cmd, NextCellCommand):
+            self._cbca_hold[name] = cmd.hold
         if isinstance(cmd, RouteCommand):
             st.bundle = [b for b in cmd.tasks if b in self.tasks and b not in self.done_at]
             if st.bundle:
@@ -479,6 +497,22 @@ class WorldParticipant(MissionTask):
     def _lose(self, world: World, name: str, why: str) -> None:
         """A physics failure: the robot brakes; its agent learns it in its next state and withdraws."""
         self._fail_robot(world, name, why)
+
+    # -- the stuck rule (MissionTask's): a UGV without progress fails like a tip-over -----------------
+    def _failed_now(self, world: World, name: str, pose: Any, t: float) -> bool:
+        """MissionTask's failures (injected, tip-over), then its stuck rule for a UGV."""
+        if super()._failed_now(world, name, pose, t):
+            return True
+        if self.agents[name].kind == "ugv":
+            self._check_stuck(world, name, pose)  # a stuck UGV fails through _fail
+        return self.agents[name].failed
+
+    def _fail(self, world: World, name: str, why: str) -> None:
+        """A stuck UGV: lost like a tip-over (its agent withdraws, the others re-auction)."""
+        self._lose(world, name, why)
+
+    def _cbca_held(self, name: str) -> bool:
+        return self._cbca_hold.get(name, False)
 
     def _fail_robot(self, world: World, name: str, why: str) -> None:
         st, t = self.agents[name], world.time_s
