@@ -342,8 +342,8 @@ class MissionBrain:
         tasks = todo
         if self.onboard is not None:  # its policy drives it cell by cell (with or without CBCA)
             here = _cell(self.cbca.cell if self.cbca is not None else self.state.cell)
-            reached = self._policy_route(here, todo)
-            return RouteCommand(t=now, sender=self.name, robot=self.name, waypoints=(), tasks=reached)
+            planned = self._policy_route(here, todo)
+            return RouteCommand(t=now, sender=self.name, robot=self.name, waypoints=(), tasks=planned)
         if self.kind == "ugv" and self.cbca is not None:  # CBCA drives it cell by cell
             here = self.cbca.anchor  # where it stands, or the cell it is moving into
             goals = [(n, self.grid.cell_of(*self.tasks[n].position)) for n in todo]
