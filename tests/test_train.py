@@ -118,19 +118,15 @@ def test_bad_arguments_exit_2(tmp_path):
     assert main(["train", "a2c", "--out", str(tmp_path), "--steps", "0"]) == 2
 
 
+def _tiny_a2c(**kw) -> TrainConfig:
+    """A2C on a 10 x 10 procedural tile, two envs, no evaluations or checkpoints."""
+    base = dict(algo="a2c", size=10, n_envs=2, eval_freq=0, checkpoint_freq=0, source="procedural")
+    return TrainConfig(**(base | kw))
+
+
 def test_same_seed_same_model(tmp_path):
     def params(d):
-        cfg = TrainConfig(
-            algo="a2c",
-            size=10,
-            steps=160,
-            seed=4,
-            n_envs=2,
-            eval_freq=0,
-            checkpoint_freq=0,
-            source="procedural",
-        )
-        res = train(cfg, tmp_path / d, quiet=True)
+        res = train(_tiny_a2c(steps=160, seed=4), tmp_path / d, quiet=True)
         pol = load_policy("a2c", res.model_path)
         return np.concatenate([p.detach().numpy().ravel() for p in pol.model.policy.parameters()])
 
@@ -139,18 +135,7 @@ def test_same_seed_same_model(tmp_path):
 
 
 def test_a_wall_limited_run_records_the_steps_it_took(tmp_path):
-    cfg = TrainConfig(
-        algo="a2c",
-        size=10,
-        steps=100_000,
-        seed=0,
-        n_envs=2,
-        eval_freq=0,
-        checkpoint_freq=0,
-        source="procedural",
-        max_wall_s=0.5,
-    )
-    res = train(cfg, tmp_path / "w", quiet=True)
+    res = train(_tiny_a2c(steps=100_000, seed=0, max_wall_s=0.5), tmp_path / "w", quiet=True)
     meta = json.loads(res.model_path.with_suffix(".json").read_text())
     assert meta["steps_requested"] == 100_000
     assert 0 < meta["steps"] < 100_000  # stopped by the wall limit, and says so
