@@ -18,8 +18,8 @@ picture. Here each UGV holds its own ``CbcaState`` (the team as it last heard of
 3. **Decide** (at ``decide_frac`` of the tick). It moves to its intention only if, for every peer
    that might be within :data:`mission.cbca.MIN_RADIUS` cells now (its last known cell, widened
    by one cell per tick since), it holds that peer's tick-``k`` share, the intention is not the
-   peer's current cell, and where the two intended moves conflict (vertex, swap, cross:
-   :func:`move_conflict`) its key is the larger. Otherwise it holds its cell.
+   peer's current cell, and where the two intended moves conflict (vertex, swap, cross, corner:
+   :func:`mission.conflicts.corner_conflict`) its key is the larger. Otherwise it holds its cell.
 
 Liveness: a robot never enters an occupied cell, so robots each intending the next one's cell (a
 wait-for cycle, e.g. a rotation in a crossing) would hold for good. At the intend step an agent
@@ -61,8 +61,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mission.cbca import MIN_RADIUS, PATIENCE, move_conflict
-from mission.conflicts import corner_cells
+from mission.cbca import MIN_RADIUS, PATIENCE
+from mission.conflicts import corner_cells, corner_conflict
 from mission.distributed import keys
 from mission.distributed.cbca_unjam import Picture, breaker, wait_cycle
 from mission.distributed.messages import CbcaShare, Message, NextCellCommand, RobotState
@@ -357,12 +357,8 @@ class CbcaAgent:
             if intent == their or their in corners:
                 return False  # occupied, or a corner it would cut past a robot standing or leaving
             nxt = (int(s.next_cell[0]), int(s.next_cell[1]))
-            theirs = corner_cells(their, nxt)
-            conflict = (
-                move_conflict(cell, intent, their, nxt) is not None
-                or nxt in corners  # it enters a corner of this diagonal
-                or (intent in theirs and cell not in theirs)  # this one enters a corner of theirs
-            )
+            # vertex, swap, cross, or either of the two entering a corner cell of the other's diagonal
+            conflict = corner_conflict(cell, intent, their, nxt) is not None
             if conflict and tuple(s.key) > self.key:
                 return False
         return True
