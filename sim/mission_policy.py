@@ -178,10 +178,6 @@ class PolicyDriving(MissionParts):
     policy_decisions: int
     policy_overrides: int
 
-    def _progress(self, name: str, cell: Cell) -> int:
-        """Index on the approximate path nearest to ``cell`` (:func:`path_progress`)."""
-        return path_progress(self.agents[name].route_cells, cell)
-
     def _tau8(self, name: str, cell: Cell) -> np.ndarray:
         """The UGV's sensed tau_1..tau_8 at ``cell`` (:func:`sensed_tau8`)."""
         return sensed_tau8(self.sensors[name], cell, self.grid.blocked, self.cfg.unknown_tau)
