@@ -80,9 +80,10 @@ def plan_distance(scenario: Any, grid: Any, reauction: int = 0) -> Any:
     from mission.plan import UgvEstimator
 
     alloc = scenario.allocation
-    r_est = np.random.default_rng(scenario.seed).spawn(5)[3] if not reauction else None
-    if r_est is None:
+    if reauction:
         r_est = np.random.default_rng([scenario.seed, reauction])
+    else:  # the plan's estimator stream
+        r_est = np.random.default_rng(scenario.seed).spawn(5)[3]
     budget = alloc.estimator_budget_s * (2.0**reauction)
     ugv = UgvEstimator(grid, alloc.ugv_estimator, budget_s=budget, seed=int(r_est.integers(2**31 - 2)))
 
